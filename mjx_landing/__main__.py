@@ -1,0 +1,3 @@
+from mjx_landing.cli import main
+
+raise SystemExit(main())
