@@ -1,0 +1,107 @@
+"""Tests of mjx_landing.report: files written, Markdown content, loading, no JAX import."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+from test_stats import make_fake_results
+
+from mjx_landing import report, stats
+
+
+def test_stats_and_report_do_not_import_jax():
+    code = (
+        "import sys\n"
+        "import mjx_landing.stats, mjx_landing.report\n"
+        "bad = sorted(m for m in ('jax', 'jaxlib', 'mujoco') if m in sys.modules)\n"
+        "assert not bad, bad\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+
+
+def test_write_table2_files_and_markdown(tmp_path):
+    df = make_fake_results(10, seed=2)
+    meta = {"seed": 2, "model": "humanoid.xml"}
+    paths = report.write_table2(df, tmp_path / "rep", title="Fake sweep", meta=meta)
+    assert isinstance(paths, report.ReportPaths)
+    for p in paths:
+        assert p.is_file() and p.stat().st_size > 0
+    assert paths.png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    md = paths.md.read_text(encoding="utf-8")
+    assert md.startswith("# Fake sweep")
+    assert "- seed: 2" in md and "How to read" in md
+    wide = stats.table2(df)
+    for label, row in wide.iterrows():
+        line = next(ln for ln in md.splitlines() if ln.startswith(f"| {label} |"))
+        for cell in row:
+            assert cell in line
+    comp = stats.comparisons(df)
+    assert "McNemar" in md
+    assert f"{comp.p_value.iloc[0]:.3g}" in md
+    # paper's reference values
+    assert "1/10 (10 %)" in md and "8/10 (80 %)" in md
+    assert "success_vs_severity.png" in md
+    assert "peak force [N]" in md
+
+    csv = pd.read_csv(paths.csv)
+    cells = stats.cell_table(df)
+    assert csv[["k", "n"]].to_numpy().tolist() == cells[["k", "n"]].to_numpy().tolist()
+    assert csv["cell"].tolist() == cells["cell"].tolist()
+    for col in ("experiment", "variant", "gains", "label", "p", "lo", "hi"):
+        assert col in csv.columns
+    assert "median_com_error_rms_m" in csv.columns
+
+
+def test_write_table2_clopper_pearson_and_no_severity(tmp_path):
+    df = make_fake_results(5, seed=3).drop(columns=["severity"])
+    paths = report.write_table2(df, tmp_path, method="clopper-pearson")
+    assert paths.png.is_file()
+    assert "Clopper-Pearson" in paths.md.read_text(encoding="utf-8")
+    csv = pd.read_csv(paths.csv)
+    lo, hi = stats.proportion_ci(int(csv.k[0]), int(csv.n[0]), method="clopper-pearson")
+    assert csv.lo[0] == pytest.approx(lo) and csv.hi[0] == pytest.approx(hi)
+
+
+def test_write_table2_missing_columns(tmp_path):
+    df = make_fake_results(3, seed=0).drop(columns=["variant"])
+    with pytest.raises(stats.ResultsTableError, match="'variant'"):
+        report.write_table2(df, tmp_path)
+
+
+def test_load_results_file_dir_and_shards(tmp_path):
+    df = make_fake_results(4, seed=1)
+    (tmp_path / "a").mkdir()
+    df.to_parquet(tmp_path / "a" / "results.parquet")
+    pd.testing.assert_frame_equal(report.load_results(tmp_path / "a"), df)
+    pd.testing.assert_frame_equal(report.load_results(tmp_path / "a" / "results.parquet"), df)
+
+    shards = tmp_path / "b" / "shards"
+    shards.mkdir(parents=True)
+    half = len(df) // 2
+    df.iloc[:half].to_parquet(shards / "part-000.parquet")
+    df.iloc[half:].to_parquet(shards / "part-001.parquet")
+    pd.testing.assert_frame_equal(report.load_results(tmp_path / "b"), df.reset_index(drop=True))
+
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="results.parquet"):
+        report.load_results(tmp_path / "empty")
+    with pytest.raises(FileNotFoundError):
+        report.load_results(tmp_path / "nowhere")
+
+
+def test_rebuild_report(tmp_path):
+    df = make_fake_results(6, seed=8)
+    df.to_parquet(tmp_path / "results.parquet")
+    (tmp_path / "meta.json").write_text(json.dumps({"title": "Saved sweep", "seed": 8}))
+    paths = report.rebuild_report(tmp_path)
+    md = paths.md.read_text(encoding="utf-8")
+    assert md.startswith("# Saved sweep") and "- seed: 8" in md
+    assert paths.csv.parent == tmp_path and paths.png.is_file()
+    for cell in stats.table2(df).to_numpy().ravel():
+        assert cell in md
