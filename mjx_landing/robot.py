@@ -1,0 +1,323 @@
+"""What the controller knows about the robot, measured from MJX or from MuJoCo C.
+
+Names are resolved to indices once, outside jit (`RobotIndex.from_model`). Each control
+tick the physics state is reduced to a `RobotState`: mass matrix, bias forces, the
+Jacobians of eq. (1)-(4) and their time derivatives, CoM and centroidal momentum, and
+the force/torque sensor readings. `measure_mjx` builds it inside jit from MJX data;
+`measure_mujoco` builds the same thing from MuJoCo C in float64, so the one controller
+runs on both paths and the two can be compared field by field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+from mujoco.mjx._src import math as mjx_math
+from mujoco.mjx._src import support as mjx_support
+
+from mjx_landing import model as model_lib
+
+N_FEET = 2  # index 0 left, 1 right, everywhere
+N_CORNERS = len(model_lib.CONTACT_CORNERS)
+N_TRUNK = 2  # orientation-tracked bodies: pelvis, torso
+
+
+@dataclass(frozen=True)
+class RobotIndex:
+    """Ids and constants of the humanoid, looked up by name once (outside jit)."""
+
+    nq: int
+    nv: int
+    nu: int
+    mass: float  # kg, total
+    foot_body: tuple[int, int]  # body ids of the left/right foot
+    sole_site: tuple[int, int]  # site ids at the sole centres
+    ft_site: tuple[int, int]  # site ids of the force/torque sensors
+    ft_force_adr: tuple[int, int]  # sensordata address of each 3-axis force sensor
+    ft_torque_adr: tuple[int, int]  # sensordata address of each 3-axis torque sensor
+    corner_geom: np.ndarray  # (2, 4) geom ids of the sole contact spheres
+    corner_radius: np.ndarray  # (2, 4) m sphere radii
+    trunk_body: tuple[int, int]  # pelvis, torso body ids
+    root_body: int  # the floating base (pelvis), whose subtree is the whole robot
+    actuator_dof: np.ndarray  # (nu,) dof driven by each motor
+    torque_limit: np.ndarray  # (nu,) N m
+    joint_dof: np.ndarray  # (22,) dof address of each hinge, qvel index
+    joint_qpos: np.ndarray  # (22,) qpos address of each hinge
+    joint_range: np.ndarray  # (22, 2) rad
+    q_home: np.ndarray  # (nq,) keyframe `home`
+    foot_geoms: frozenset[int]  # geoms allowed to touch the ground
+    floor_geom: int
+    body_geoms: np.ndarray  # (k,) collision geoms of the robot that are not feet
+    pelvis_height_home: float  # m, pelvis z at `home`
+    sole_heel_offset: float  # m, sole centre to the heel contact line along foot x
+
+    @staticmethod
+    def from_model(m: mujoco.MjModel) -> RobotIndex:
+        def oid(kind: mujoco.mjtObj, name: str) -> int:
+            i = mujoco.mj_name2id(m, kind, name)
+            if i < 0:
+                raise ValueError(f"the model has no {kind.name[6:].lower()} named {name!r}")
+            return int(i)
+
+        body = lambda n: oid(mujoco.mjtObj.mjOBJ_BODY, n)  # noqa: E731
+        site = lambda n: oid(mujoco.mjtObj.mjOBJ_SITE, n)  # noqa: E731
+        geom = lambda n: oid(mujoco.mjtObj.mjOBJ_GEOM, n)  # noqa: E731
+        sensor = lambda n: int(m.sensor_adr[oid(mujoco.mjtObj.mjOBJ_SENSOR, n)])  # noqa: E731
+        sides = model_lib.SIDES
+        corner_geom = np.array(
+            [[geom(f"{s}_{c}") for c in model_lib.CONTACT_CORNERS] for s in sides]
+        )
+        joints = model_lib.joint_names()
+        jid = [oid(mujoco.mjtObj.mjOBJ_JOINT, j) for j in joints]
+        key = oid(mujoco.mjtObj.mjOBJ_KEY, "home")
+        floor = geom("floor")
+        foot_geoms = frozenset(int(g) for g in corner_geom.ravel())
+        collide = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
+        body_geoms = np.array(
+            [
+                g
+                for g in range(m.ngeom)
+                if collide[g] and g != floor and g not in foot_geoms and m.geom_bodyid[g] != 0
+            ],
+            dtype=np.int32,
+        )
+        d = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, d, key)
+        mujoco.mj_kinematics(m, d)
+        pelvis = body("pelvis")
+        # Heel contact line: the heel spheres' x in the sole frame (negative, behind).
+        sole0 = site(f"{sides[0]}_sole")
+        heel = corner_geom[0, [model_lib.CONTACT_CORNERS.index("heel_l")]][0]
+        rel = d.site_xmat[sole0].reshape(3, 3).T @ (d.geom_xpos[heel] - d.site_xpos[sole0])
+        return RobotIndex(
+            nq=m.nq,
+            nv=m.nv,
+            nu=m.nu,
+            mass=float(m.body_mass.sum()),
+            foot_body=tuple(body(f"{s}_foot") for s in sides),
+            sole_site=tuple(site(f"{s}_sole") for s in sides),
+            ft_site=tuple(site(f"{s}_ft") for s in sides),
+            ft_force_adr=tuple(sensor(f"{s}_ft_force") for s in sides),
+            ft_torque_adr=tuple(sensor(f"{s}_ft_torque") for s in sides),
+            corner_geom=corner_geom,
+            corner_radius=m.geom_size[corner_geom, 0].copy(),
+            trunk_body=(pelvis, body("torso")),
+            root_body=pelvis,
+            actuator_dof=np.array([m.jnt_dofadr[m.actuator_trnid[a, 0]] for a in range(m.nu)]),
+            torque_limit=np.abs(m.actuator_ctrlrange).max(axis=1).copy(),
+            joint_dof=np.array([m.jnt_dofadr[j] for j in jid]),
+            joint_qpos=np.array([m.jnt_qposadr[j] for j in jid]),
+            joint_range=m.jnt_range[jid].copy(),
+            q_home=m.key_qpos[key].copy(),
+            foot_geoms=foot_geoms,
+            floor_geom=floor,
+            body_geoms=body_geoms,
+            pelvis_height_home=float(d.xpos[pelvis, 2]),
+            sole_heel_offset=float(-rel[0]),
+        )
+
+    def __hash__(self) -> int:  # used as a static argument; identity is enough
+        return id(self)
+
+    def __eq__(self, other: object) -> bool:
+        return self is other
+
+
+class RobotState(NamedTuple):
+    """The robot as the controller sees it at one control tick (world frame, SI units).
+
+    Velocities of frames are [linear; angular]; Jacobians map qvel to them.
+    """
+
+    time: jax.Array  # () s
+    qpos: jax.Array  # (nq,)
+    qvel: jax.Array  # (nv,)
+    M: jax.Array  # (nv, nv) joint-space inertia incl. armature
+    h: jax.Array  # (nv,) qfrc_bias - qfrc_passive: what torques must cancel in eq. (1)
+    com: jax.Array  # (3,) m
+    com_vel: jax.Array  # (3,) m/s
+    angmom: jax.Array  # (3,) kg m^2/s, centroidal angular momentum
+    sole_pos: jax.Array  # (2, 3) sole-centre positions
+    sole_rot: jax.Array  # (2, 3, 3) sole frames (columns: foot x, y, z in world)
+    sole_vel: jax.Array  # (2, 6) sole-frame velocity [lin; ang]
+    sole_jac: jax.Array  # (2, 6, nv)
+    sole_jdot_qdot: jax.Array  # (2, 6) Jdot qdot, the bias acceleration of the sole frame
+    corner_pos: jax.Array  # (2, 4, 3) sole contact points (bottom of each sphere)
+    corner_jac: jax.Array  # (2, 4, 3, nv) translational Jacobians of the contact points
+    trunk_rot: jax.Array  # (2, 3, 3) pelvis, torso orientation
+    trunk_angvel: jax.Array  # (2, 3) rad/s
+    trunk_jac: jax.Array  # (2, 3, nv) rotational Jacobians
+    trunk_jdot_qdot: jax.Array  # (2, 3)
+    ft_force: jax.Array  # (2, 3) N, force on the foot below the sensor, sensor frame
+    ft_torque: jax.Array  # (2, 3) N m, sensor frame
+    ft_pos: jax.Array  # (2, 3) sensor site positions
+    ft_rot: jax.Array  # (2, 3, 3) sensor site frames
+    floor_contact: jax.Array  # () bool, a non-foot geom touches the ground
+
+
+def _point_jac(m: mjx.Model, d: mjx.Data, point: jax.Array, body: int):
+    jacp, jacr = mjx_support.jac(m, d, point, body)
+    return jacp.T, jacr.T  # (3, nv) each
+
+
+def _point_jac_dot(m: mjx.Model, d: mjx.Data, point: jax.Array, body: int):
+    jdp, jdr = mjx_support.jac_dot(m, d, point, body)
+    return jdp.T, jdr.T
+
+
+def _non_foot_contact_mjx(idx: RobotIndex, d: mjx.Data) -> jax.Array:
+    if idx.body_geoms.size == 0:
+        return jnp.zeros((), bool)
+    c = d.contact
+    g1, g2 = c.geom1, c.geom2
+    body = jnp.asarray(idx.body_geoms)
+    hit1 = (g1[:, None] == body[None, :]).any(axis=1)
+    hit2 = (g2[:, None] == body[None, :]).any(axis=1)
+    return ((hit1 | hit2) & (c.dist < 0)).any()
+
+
+def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex) -> RobotState:
+    """RobotState from MJX data after `fwd_position` and `fwd_velocity` (inside jit).
+
+    The force/torque readings are those of the last completed physics step (MuJoCo
+    computes them in the acceleration stage), a 0.5 ms sensor delay.
+    """
+    qvel = d.qvel
+    M = mjx.full_m(m, d)
+    h = d.qfrc_bias - d.qfrc_passive
+    root = idx.root_body
+    com = d.subtree_com[root]
+    # Centroidal momentum: cinert and cvel are expressed about the root's subtree CoM,
+    # so the sum of body momenta is the centroidal momentum [angular; linear].
+    mom = jax.vmap(mjx_math.inert_mul)(d.cinert, d.cvel).sum(axis=0)
+    com_vel = mom[3:] / idx.mass
+    angmom = mom[:3]
+
+    sole_pos = d.site_xpos[jnp.array(idx.sole_site)]
+    sole_rot = d.site_xmat[jnp.array(idx.sole_site)].reshape(N_FEET, 3, 3)
+    jac, jdq, corners, cjac = [], [], [], []
+    for k in range(N_FEET):
+        b = idx.foot_body[k]
+        jp_, jr_ = _point_jac(m, d, sole_pos[k], b)
+        jdp, jdr = _point_jac_dot(m, d, sole_pos[k], b)
+        jac.append(jnp.concatenate([jp_, jr_]))
+        jdq.append(jnp.concatenate([jdp, jdr]) @ qvel)
+        cp = (
+            d.geom_xpos[jnp.asarray(idx.corner_geom[k])]
+            - jnp.asarray(idx.corner_radius[k])[:, None] * sole_rot[k][:, 2][None, :]
+        )
+        corners.append(cp)
+        cjac.append(jax.vmap(lambda p, b=b: _point_jac(m, d, p, b)[0])(cp))
+    sole_jac = jnp.stack(jac)
+    tj, tjd = [], []
+    for b in idx.trunk_body:
+        _, jr_ = _point_jac(m, d, d.xpos[b], b)
+        _, jdr = _point_jac_dot(m, d, d.xpos[b], b)
+        tj.append(jr_)
+        tjd.append(jdr @ qvel)
+    trunk_jac = jnp.stack(tj)
+    sd = d.sensordata
+    fa, ta = idx.ft_force_adr, idx.ft_torque_adr
+    return RobotState(
+        time=d.time,
+        qpos=d.qpos,
+        qvel=qvel,
+        M=M,
+        h=h,
+        com=com,
+        com_vel=com_vel,
+        angmom=angmom,
+        sole_pos=sole_pos,
+        sole_rot=sole_rot,
+        sole_vel=sole_jac @ qvel,
+        sole_jac=sole_jac,
+        sole_jdot_qdot=jnp.stack(jdq),
+        corner_pos=jnp.stack(corners),
+        corner_jac=jnp.stack(cjac),
+        trunk_rot=d.xmat[jnp.array(idx.trunk_body)].reshape(N_TRUNK, 3, 3),
+        trunk_angvel=trunk_jac @ qvel,
+        trunk_jac=trunk_jac,
+        trunk_jdot_qdot=jnp.stack(tjd),
+        ft_force=jnp.stack([sd[a : a + 3] for a in fa]),
+        ft_torque=jnp.stack([sd[a : a + 3] for a in ta]),
+        ft_pos=d.site_xpos[jnp.array(idx.ft_site)],
+        ft_rot=d.site_xmat[jnp.array(idx.ft_site)].reshape(N_FEET, 3, 3),
+        floor_contact=_non_foot_contact_mjx(idx, d),
+    )
+
+
+def measure_mujoco(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> RobotState:
+    """The same RobotState from MuJoCo C in float64 (numpy arrays).
+
+    Call after `mj_forward` (or `mj_fwdPosition` + `mj_fwdVelocity`); sensor values are
+    whatever `d.sensordata` holds, as on the MJX path.
+    """
+    nv = m.nv
+    M = np.zeros((nv, nv))
+    mujoco.mj_fullM(m, d, M)
+    mujoco.mj_subtreeVel(m, d)
+    root = idx.root_body
+
+    def jac_pair(point, body):
+        jp_, jr_ = np.zeros((3, nv)), np.zeros((3, nv))
+        mujoco.mj_jac(m, d, jp_, jr_, point, body)
+        return jp_, jr_
+
+    def jac_dot_pair(point, body):
+        jp_, jr_ = np.zeros((3, nv)), np.zeros((3, nv))
+        mujoco.mj_jacDot(m, d, jp_, jr_, point, body)
+        return jp_, jr_
+
+    sole_pos = d.site_xpos[list(idx.sole_site)].copy()
+    sole_rot = d.site_xmat[list(idx.sole_site)].reshape(N_FEET, 3, 3).copy()
+    jac, jdq, corners, cjac = [], [], [], []
+    for k in range(N_FEET):
+        b = idx.foot_body[k]
+        jac.append(np.vstack(jac_pair(sole_pos[k], b)))
+        jdq.append(np.vstack(jac_dot_pair(sole_pos[k], b)) @ d.qvel)
+        cp = d.geom_xpos[idx.corner_geom[k]] - idx.corner_radius[k][:, None] * sole_rot[k][:, 2]
+        corners.append(cp)
+        cjac.append(np.stack([jac_pair(p, b)[0] for p in cp]))
+    sole_jac = np.stack(jac)
+    tj, tjd = [], []
+    for b in idx.trunk_body:
+        tj.append(jac_pair(d.xpos[b], b)[1])
+        tjd.append(jac_dot_pair(d.xpos[b], b)[1] @ d.qvel)
+    trunk_jac = np.stack(tj)
+    sd = d.sensordata
+    body_geoms = set(idx.body_geoms.tolist())
+    floor_contact = any(
+        (c.geom1 in body_geoms or c.geom2 in body_geoms) and c.dist < 0 for c in d.contact[: d.ncon]
+    )
+    return RobotState(
+        time=np.float64(d.time),
+        qpos=d.qpos.copy(),
+        qvel=d.qvel.copy(),
+        M=M,
+        h=d.qfrc_bias - d.qfrc_passive,
+        com=d.subtree_com[root].copy(),
+        com_vel=d.subtree_linvel[root].copy(),
+        angmom=d.subtree_angmom[root].copy(),
+        sole_pos=sole_pos,
+        sole_rot=sole_rot,
+        sole_vel=sole_jac @ d.qvel,
+        sole_jac=sole_jac,
+        sole_jdot_qdot=np.stack(jdq),
+        corner_pos=np.stack(corners),
+        corner_jac=np.stack(cjac),
+        trunk_rot=d.xmat[list(idx.trunk_body)].reshape(N_TRUNK, 3, 3).copy(),
+        trunk_angvel=trunk_jac @ d.qvel,
+        trunk_jac=trunk_jac,
+        trunk_jdot_qdot=np.stack(tjd),
+        ft_force=np.stack([sd[a : a + 3] for a in idx.ft_force_adr]),
+        ft_torque=np.stack([sd[a : a + 3] for a in idx.ft_torque_adr]),
+        ft_pos=d.site_xpos[list(idx.ft_site)].copy(),
+        ft_rot=d.site_xmat[list(idx.ft_site)].reshape(N_FEET, 3, 3).copy(),
+        floor_contact=np.bool_(floor_contact),
+    )

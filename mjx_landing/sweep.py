@@ -1,0 +1,1069 @@
+"""Monte Carlo sweeps: a TOML sweep definition, its rollout jobs, a resumable chunked run.
+
+The engine never simulates: :func:`run_sweep` calls an injected ``run_chunk(jobs) ->
+results`` for each chunk of rollout jobs (the MJX simulator in the CLI, a fake in the
+tests). This module imports neither JAX nor MuJoCo at module level; only validating
+inline HAC gains loads :mod:`mjx_landing.hac` (and with it JAX), lazily.
+
+Sweep file (TOML; every field is checked and unknown fields are rejected):
+
+=================== ========================================================================
+field               meaning
+=================== ========================================================================
+``name``            str: sweep label (default for a file: its stem)
+``description``     str, optional: free text (not part of the fingerprint)
+``seed``            int >= 0: master seed of the terrain draws
+``terrains``        int > 0: terrain trials per experiment (N)
+``steps``           int > 0: walking steps per rollout (default 10)
+``chunk_size``      int > 0: rollouts per chunk (default 64)
+``experiments``     list of tables ``{name, terrain = preset name or .toml path,
+                    overrides = {field = value, ...}}``; ``terrain`` defaults to ``name``
+``variants``        subset of ``FF``, ``HS``, ``FF+HAC``, ``HS+HAC``
+``gains``           gain set names (``small``, ``proposed``, ``large``) or inline tables
+                    ``{name, m = [..], b = [..], k = [..]}``; +HAC variants only (default
+                    ``["proposed"]``)
+``heel_angles_deg`` heel-strike angles within 0..18 deg; HS variants only (default ``[5.0]``)
+=================== ========================================================================
+
+Rollouts per experiment and trial: FF 1, HS one per angle, FF+HAC one per gain set and
+HS+HAC one per gain set and angle.
+
+Job order (:func:`expand`): experiments in file order; within an experiment, trials in
+blocks of ``B = max(1, chunk_size // K)`` trials (K: rollouts per trial); within a block,
+variants in Table II order (FF, HS, FF+HAC, HS+HAC), then gain set (file order), heel
+angle (file order) and trial. Each experiment's rows are cut into chunks of
+``chunk_size`` consecutive rows (the last chunk of an experiment may be smaller), so a
+chunk never mixes experiments (one terrain preset per chunk) and mostly holds every
+variant of the same few trials: an interrupted sweep leaves paired results.
+
+Output folder of :func:`run_sweep`:
+
+- ``sweep.json``: ``{"format", "engine_version", "fingerprint", "name", "chunk_size",
+  "n_rollouts", "n_chunks", "created_utc", "source", "spec"}``; the fingerprint is a hash
+  of the canonical spec JSON (without ``description`` and ``chunk_size``) and the engine
+  version. A folder holding another fingerprint is refused; the same one resumes (with
+  the chunk size stored here, as the job order depends on it).
+- ``shards/chunk_{i:05d}.parquet``: the job columns plus the metrics of chunk ``i``,
+  sorted by job, written atomically; its schema metadata ``mjx_landing.shard`` records
+  the fingerprint, chunk index, row count and the seconds ``run_chunk`` took.
+- ``results.parquet``: every shard, sorted by job (results-table contract of
+  :mod:`mjx_landing.stats` plus the job columns).
+- ``run.json``: the caller's ``meta`` merged with what the engine knows (rollouts,
+  chunks, resumed and computed chunks, elapsed and compute seconds, environment).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import numbers
+import os
+import platform
+import re
+import shlex
+import subprocess
+import sys
+import time
+import tomllib
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from mjx_landing.exceptions import InvalidConfig, MjxLandingError
+
+__all__ = [
+    "ENGINE_VERSION",
+    "JOB_COLUMNS",
+    "PACKAGE_ROOT",
+    "SWEEPS_DIR",
+    "TERRAINS_DIR",
+    "VARIANTS",
+    "ChunkResultError",
+    "Experiment",
+    "GainSet",
+    "SweepSpec",
+    "chunk_bounds",
+    "environment_meta",
+    "expand",
+    "finalize",
+    "git_commit",
+    "load_sweep",
+    "resolve_sweep_path",
+    "run_sweep",
+]
+
+#: Version of the job order and folder layout; part of the fingerprint.
+ENGINE_VERSION = 1
+#: Repository root (holds ``terrains/`` and ``sweeps/``).
+PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+TERRAINS_DIR = PACKAGE_ROOT / "terrains"
+SWEEPS_DIR = PACKAGE_ROOT / "sweeps"
+#: Controller variants in the order of Table II.
+VARIANTS: tuple[str, ...] = ("FF", "HS", "FF+HAC", "HS+HAC")
+NO_GAINS = "none"
+MAX_HEEL_ANGLE_DEG = 18.0
+
+#: Columns of the jobs table of :func:`expand`, in order.
+JOB_COLUMNS: tuple[str, ...] = (
+    "job",
+    "chunk",
+    "experiment",
+    "terrain",
+    "overrides",
+    "variant",
+    "style",
+    "hac",
+    "gains",
+    "gains_m",
+    "gains_b",
+    "gains_k",
+    "heel_angle_deg",
+    "trial",
+    "seed",
+    "steps",
+    "terrain_id",
+)
+
+_FIELDS = (
+    "name",
+    "description",
+    "seed",
+    "terrains",
+    "steps",
+    "chunk_size",
+    "experiments",
+    "variants",
+    "gains",
+    "heel_angles_deg",
+)
+_REQUIRED = ("name", "seed", "terrains", "experiments", "variants")
+_EXPERIMENT_FIELDS = ("name", "terrain", "overrides")
+_NAME_RE = re.compile(r"^[A-Za-z0-9_.+-]+$")
+_SHARD_KEY = b"mjx_landing.shard"
+_FORMAT = "mjx-landing-sweep"
+
+
+class ChunkResultError(MjxLandingError, RuntimeError):
+    """``run_chunk`` returned a table that does not match its jobs or the contract."""
+
+
+# --------------------------------------------------------------------------- the spec
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One experiment: a label, a terrain preset (name or path) and field overrides."""
+
+    name: str
+    terrain: str
+    overrides: tuple[tuple[str, Any], ...] = ()
+    """Sorted ``(field, value)`` pairs (lists stored as tuples); see :attr:`overrides_dict`."""
+
+    @property
+    def overrides_dict(self) -> dict[str, Any]:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in self.overrides}
+
+    @property
+    def overrides_json(self) -> str:
+        return json.dumps(self.overrides_dict, sort_keys=True, separators=(",", ":"))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "terrain": self.terrain, "overrides": self.overrides_dict}
+
+
+@dataclass(frozen=True)
+class GainSet:
+    """HAC gains (z, roll, pitch diagonals of M_d, B_d, K_d), named or inline."""
+
+    name: str
+    m: tuple[float, float, float]
+    b: tuple[float, float, float]
+    k: tuple[float, float, float]
+    inline: bool = False
+
+    def to_spec(self) -> str | dict[str, Any]:
+        if not self.inline:
+            return self.name
+        return {"name": self.name, "m": list(self.m), "b": list(self.b), "k": list(self.k)}
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep definition; build it with :func:`load_sweep` or :meth:`from_dict`."""
+
+    name: str
+    seed: int
+    terrains: int
+    experiments: tuple[Experiment, ...]
+    variants: tuple[str, ...]
+    gains: tuple[GainSet, ...]
+    heel_angles_deg: tuple[float, ...] = (5.0,)
+    steps: int = 10
+    chunk_size: int = 64
+    description: str = ""
+    source: str = field(default="<dict>", compare=False)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], source: str = "<cli>") -> SweepSpec:
+        """Validate a sweep definition (the TOML fields); errors name ``source`` and field."""
+        return _parse(d, source)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Canonical plain-data form; ``SweepSpec.from_dict(spec.to_dict())`` round-trips."""
+        d: dict[str, Any] = {"name": self.name}
+        if self.description:
+            d["description"] = self.description
+        d.update(
+            seed=self.seed,
+            terrains=self.terrains,
+            steps=self.steps,
+            chunk_size=self.chunk_size,
+            experiments=[e.to_dict() for e in self.experiments],
+            variants=list(self.variants),
+            gains=[g.to_spec() for g in self.gains],
+            heel_angles_deg=list(self.heel_angles_deg),
+        )
+        return d
+
+    @property
+    def fingerprint(self) -> str:
+        """Hash of what determines the results: the spec less description and chunk size."""
+        d = self.to_dict()
+        d.pop("description", None)
+        d.pop("chunk_size", None)
+        d["engine_version"] = ENGINE_VERSION
+        canon = json.dumps(d, sort_keys=True, separators=(",", ":"), allow_nan=False)
+        return hashlib.sha256(canon.encode("utf-8")).hexdigest()[:16]
+
+    def configs(self) -> list[dict[str, Any]]:
+        """The rollouts of one trial: variant, style, hac, gains (GainSet or None), angle."""
+        out = []
+        for v in self.variants:
+            style = "HS" if v.startswith("HS") else "FF"
+            hac = v.endswith("+HAC")
+            angles = self.heel_angles_deg if style == "HS" else (0.0,)
+            for g in self.gains if hac else (None,):
+                for a in angles:
+                    out.append(
+                        {"variant": v, "style": style, "hac": hac, "gains": g, "heel_angle_deg": a}
+                    )
+        return out
+
+    @property
+    def n_rollouts(self) -> int:
+        return len(self.experiments) * self.terrains * len(self.configs())
+
+
+def resolve_sweep_path(name_or_path: str | Path) -> Path:
+    """A bare name (``"table2"``) means ``sweeps/NAME.toml``; anything else is a path."""
+    s = str(name_or_path)
+    if isinstance(name_or_path, Path) or s.endswith(".toml") or "/" in s or "\\" in s:
+        return Path(s)
+    return SWEEPS_DIR / f"{s}.toml"
+
+
+def load_sweep(path: str | Path, overrides: Mapping[str, Any] | None = None) -> SweepSpec:
+    """Read and validate a sweep TOML file (a path, or a name in ``sweeps/``).
+
+    ``overrides``: top-level fields replacing the file's (e.g. from command-line flags).
+    Raises :class:`InvalidConfig` naming the file and the field to fix.
+    """
+    p = resolve_sweep_path(path)
+    if not p.is_file():
+        known = ", ".join(sorted(x.stem for x in SWEEPS_DIR.glob("*.toml"))) or "none"
+        raise InvalidConfig(
+            f"Sweep file {p} does not exist; give the path of a .toml file or a name in "
+            f"{SWEEPS_DIR} (available: {known})."
+        )
+    try:
+        with p.open("rb") as f:
+            data = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise InvalidConfig(f"Sweep file {p} is not valid TOML ({e}); fix its syntax.") from None
+    except OSError as e:
+        raise InvalidConfig(
+            f"Sweep file {p} cannot be read ({e.strerror}); check the path and permissions."
+        ) from None
+    data.setdefault("name", p.stem)
+    source = str(p)
+    if overrides:
+        data.update(overrides)
+        source = f"{p} (with overrides of {', '.join(sorted(overrides))})"
+    return _parse(data, source)
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _fail(source: str, msg: str) -> InvalidConfig:
+    return InvalidConfig(f"{source}: {msg}")
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+
+def _int_field(d: Mapping, key: str, src: str, default: int | None, lo: int, what: str) -> int:
+    v = d.get(key, default)
+    if not _is_int(v) or v < lo:
+        bound = "> 0" if lo == 1 else f">= {lo}"
+        raise _fail(src, f"field '{key}' must be an integer {bound} ({what}), got {v!r}.")
+    return int(v)
+
+
+def _list_field(d: Mapping, key: str, src: str, default: list | None, hint: str) -> list:
+    v = d.get(key, default)
+    if not isinstance(v, list | tuple):
+        raise _fail(src, f"field '{key}' must be a list ({hint}), got {v!r}.")
+    if not v:
+        raise _fail(src, f"field '{key}' is an empty list; give at least one entry ({hint}).")
+    return list(v)
+
+
+def _terrain_ok(ref: str) -> bool:
+    if ref.endswith(".toml") or "/" in ref or "\\" in ref:
+        return Path(ref).is_file()
+    return (TERRAINS_DIR / f"{ref}.toml").is_file()
+
+
+def _override_value(v: Any) -> Any:
+    """A TOML scalar or a list of scalars, lists stored as tuples; None if not allowed."""
+    if isinstance(v, bool | str) or _is_int(v):
+        return v
+    if _is_number(v):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, list | tuple):
+        items = [_override_value(x) for x in v]
+        if any(x is None or isinstance(x, tuple) for x in items):
+            return None
+        return tuple(items)
+    return None
+
+
+def _parse_experiments(raw: list, src: str) -> tuple[Experiment, ...]:
+    out: list[Experiment] = []
+    for i, e in enumerate(raw):
+        where = f"experiments[{i}]"
+        if not isinstance(e, Mapping):
+            raise _fail(
+                src,
+                f"field '{where}' must be a table {{name = ..., terrain = ..., overrides = "
+                f"{{...}}}}, got {e!r}.",
+            )
+        unknown = sorted(set(e) - set(_EXPERIMENT_FIELDS))
+        if unknown:
+            raise _fail(
+                src,
+                f"field '{where}' has unknown key(s) {', '.join(unknown)}; allowed keys are "
+                f"{', '.join(_EXPERIMENT_FIELDS)}.",
+            )
+        name = e.get("name")
+        if not isinstance(name, str) or not _NAME_RE.match(name):
+            raise _fail(
+                src,
+                f"field '{where}.name' must be a non-empty label of letters, digits and "
+                f"_ . + - (it labels the results), got {name!r}.",
+            )
+        if any(x.name == name for x in out):
+            raise _fail(src, f"field '{where}.name' repeats experiment {name!r}; use unique names.")
+        terrain = e.get("terrain", name)
+        if not isinstance(terrain, str) or not terrain:
+            raise _fail(
+                src, f"field '{where}.terrain' must be a preset name or a path, got {terrain!r}."
+            )
+        if not _terrain_ok(terrain):
+            known = ", ".join(sorted(p.stem for p in TERRAINS_DIR.glob("*.toml"))) or "none"
+            raise _fail(
+                src,
+                f"field '{where}.terrain' = {terrain!r} is neither a terrain preset in "
+                f"{TERRAINS_DIR} (available: {known}) nor an existing .toml file; fix the "
+                "name or path.",
+            )
+        ov = e.get("overrides", {})
+        if not isinstance(ov, Mapping):
+            raise _fail(
+                src, f"field '{where}.overrides' must be a table of preset fields, got {ov!r}."
+            )
+        pairs = []
+        for k in sorted(ov):
+            val = _override_value(ov[k])
+            if val is None:
+                raise _fail(
+                    src,
+                    f"field '{where}.overrides.{k}' must be a finite number, string, boolean "
+                    f"or a flat list of them, got {ov[k]!r}.",
+                )
+            pairs.append((str(k), val))
+        out.append(Experiment(name=name, terrain=terrain, overrides=tuple(pairs)))
+    return tuple(out)
+
+
+def _parse_gains(raw: list, src: str) -> tuple[GainSet, ...]:
+    from mjx_landing import hac  # lazy: hac imports JAX
+
+    out: list[GainSet] = []
+    presets = ", ".join(hac.GAIN_SETS)
+    for i, g in enumerate(raw):
+        where = f"gains[{i}]"
+        if isinstance(g, str):
+            if g not in hac.GAIN_SETS:
+                raise _fail(
+                    src,
+                    f"field '{where}' names unknown gain set {g!r}; use one of {presets} or "
+                    "an inline table {name = ..., m = [...], b = [...], k = [...]}.",
+                )
+            vals = hac.make_gains(g)
+            name, inline = g, False
+        elif isinstance(g, Mapping):
+            name = g.get("name")
+            if not isinstance(name, str) or not _NAME_RE.match(name):
+                raise _fail(
+                    src,
+                    f"field '{where}.name' must be a label of letters, digits and _ . + - "
+                    f"(the gain set's name in the results), got {name!r}.",
+                )
+            if name in hac.GAIN_SETS or name == NO_GAINS:
+                raise _fail(
+                    src,
+                    f"field '{where}.name' = {name!r} is reserved (a preset gain set or "
+                    "'none'); give the inline set another name.",
+                )
+            try:
+                vals = hac.make_gains({k: v for k, v in g.items() if k != "name"})
+            except InvalidConfig as e:
+                raise _fail(src, f"field '{where}' ({name!r}): {e}") from None
+            inline = True
+        else:
+            raise _fail(
+                src,
+                f"field '{where}' must be a gain set name ({presets}) or an inline table, "
+                f"got {g!r}.",
+            )
+        if any(x.name == name for x in out):
+            raise _fail(src, f"field '{where}' repeats gain set {name!r}; list each once.")
+        m, b, k = (tuple(float(x) for x in np.asarray(a, np.float64)) for a in vals)
+        out.append(GainSet(name=name, m=m, b=b, k=k, inline=inline))
+    return tuple(out)
+
+
+def _parse(d: Mapping[str, Any], src: str) -> SweepSpec:
+    if not isinstance(d, Mapping):
+        raise InvalidConfig(f"{src}: a sweep definition must be a table of fields, got {d!r}.")
+    unknown = sorted(set(d) - set(_FIELDS))
+    if unknown:
+        raise _fail(
+            src,
+            f"unknown field(s) {', '.join(repr(k) for k in unknown)}; allowed fields are "
+            f"{', '.join(_FIELDS)}.",
+        )
+    missing = [k for k in _REQUIRED if k not in d]
+    if missing:
+        raise _fail(
+            src,
+            f"required field(s) {', '.join(repr(k) for k in missing)} missing; add them "
+            f"(required: {', '.join(_REQUIRED)}).",
+        )
+    name = d["name"]
+    if not isinstance(name, str) or not _NAME_RE.match(name):
+        raise _fail(
+            src, f"field 'name' must be a label of letters, digits and _ . + -, got {name!r}."
+        )
+    description = d.get("description", "")
+    if not isinstance(description, str):
+        raise _fail(src, f"field 'description' must be a string, got {description!r}.")
+    seed = _int_field(d, "seed", src, None, 0, "master seed of the terrain draws")
+    n = _int_field(d, "terrains", src, None, 1, "terrain trials per experiment")
+    steps = _int_field(d, "steps", src, 10, 1, "walking steps per rollout")
+    chunk = _int_field(d, "chunk_size", src, 64, 1, "rollouts per chunk")
+
+    experiments = _parse_experiments(
+        _list_field(d, "experiments", src, None, "tables {name, terrain, overrides}"), src
+    )
+    variants = _list_field(d, "variants", src, None, "of " + ", ".join(VARIANTS))
+    for v in variants:
+        if v not in VARIANTS:
+            raise _fail(
+                src, f"field 'variants' has unknown variant {v!r}; use {', '.join(VARIANTS)}."
+            )
+    if len(set(variants)) != len(variants):
+        raise _fail(src, "field 'variants' lists a variant twice; list each once.")
+    variants_t = tuple(v for v in VARIANTS if v in variants)
+
+    gains = _parse_gains(
+        _list_field(d, "gains", src, ["proposed"], "gain set names or inline tables"), src
+    )
+    angles = _list_field(d, "heel_angles_deg", src, [5.0], "heel-strike angles in deg")
+    for a in angles:
+        if not _is_number(a) or not math.isfinite(a):
+            raise _fail(src, f"field 'heel_angles_deg' must hold numbers (deg), got {a!r}.")
+        if not 0.0 <= a <= MAX_HEEL_ANGLE_DEG:
+            raise _fail(
+                src,
+                f"field 'heel_angles_deg' value {a!r} is outside 0..{MAX_HEEL_ANGLE_DEG:g} deg "
+                "(the range of the paper's impact analysis); use angles within it.",
+            )
+    angles_t = tuple(float(a) for a in angles)
+    if len(set(angles_t)) != len(angles_t):
+        raise _fail(src, "field 'heel_angles_deg' lists an angle twice; list each once.")
+    return SweepSpec(
+        name=name,
+        seed=seed,
+        terrains=n,
+        experiments=experiments,
+        variants=variants_t,
+        gains=gains,
+        heel_angles_deg=angles_t,
+        steps=steps,
+        chunk_size=chunk,
+        description=description,
+        source=src,
+    )
+
+
+# --------------------------------------------------------------------------- jobs
+
+
+def _check_chunk_size(chunk_size: Any) -> int:
+    if not _is_int(chunk_size) or chunk_size < 1:
+        raise InvalidConfig(f"chunk size must be an integer > 0, got {chunk_size!r}.")
+    return int(chunk_size)
+
+
+def expand(spec: SweepSpec, chunk_size: int | None = None) -> pd.DataFrame:
+    """One row per rollout (columns :data:`JOB_COLUMNS`), in the documented job order.
+
+    ``chunk_size`` (default ``spec.chunk_size``) sets the trial block size and the
+    ``chunk`` column. ``gains_m``/``gains_b``/``gains_k`` are JSON lists for +HAC rows
+    and NaN otherwise; ``overrides`` is a JSON object; ``terrain_id`` is
+    ``"{seed}:{experiment}:{trial}"``, shared by every variant of a trial.
+    """
+    c = _check_chunk_size(spec.chunk_size if chunk_size is None else chunk_size)
+    configs = spec.configs()
+    block = max(1, c // len(configs))
+    cols: dict[str, list] = {k: [] for k in JOB_COLUMNS if k != "job"}
+    chunk0 = 0
+    for exp in spec.experiments:
+        ov = exp.overrides_json
+        n_rows = 0
+        for b0 in range(0, spec.terrains, block):
+            trials = range(b0, min(spec.terrains, b0 + block))
+            for cfg in configs:
+                g: GainSet | None = cfg["gains"]
+                gm, gb, gk = (
+                    (json.dumps(list(g.m)), json.dumps(list(g.b)), json.dumps(list(g.k)))
+                    if g is not None
+                    else (math.nan, math.nan, math.nan)
+                )
+                for t in trials:
+                    cols["chunk"].append(chunk0 + n_rows // c)
+                    cols["experiment"].append(exp.name)
+                    cols["terrain"].append(exp.terrain)
+                    cols["overrides"].append(ov)
+                    cols["variant"].append(cfg["variant"])
+                    cols["style"].append(cfg["style"])
+                    cols["hac"].append(cfg["hac"])
+                    cols["gains"].append(g.name if g is not None else NO_GAINS)
+                    cols["gains_m"].append(gm)
+                    cols["gains_b"].append(gb)
+                    cols["gains_k"].append(gk)
+                    cols["heel_angle_deg"].append(cfg["heel_angle_deg"])
+                    cols["trial"].append(t)
+                    cols["seed"].append(spec.seed)
+                    cols["steps"].append(spec.steps)
+                    cols["terrain_id"].append(f"{spec.seed}:{exp.name}:{t}")
+                    n_rows += 1
+        chunk0 += -(-n_rows // c)
+    n = len(cols["chunk"])
+    df = pd.DataFrame({"job": np.arange(n, dtype=np.int64), **cols})
+    for k in ("chunk", "trial", "seed", "steps"):
+        df[k] = df[k].astype(np.int64)
+    df["hac"] = df["hac"].astype(bool)
+    df["heel_angle_deg"] = df["heel_angle_deg"].astype(np.float64)
+    for k in ("gains_m", "gains_b", "gains_k"):
+        df[k] = df[k].astype(object)
+    return df[list(JOB_COLUMNS)]
+
+
+def chunk_bounds(jobs: pd.DataFrame) -> list[tuple[int, int]]:
+    """``(start, stop)`` row positions of each chunk of a jobs table, in chunk order."""
+    ch = jobs["chunk"].to_numpy()
+    if ch.size == 0:
+        return []
+    starts = np.flatnonzero(np.r_[True, ch[1:] != ch[:-1]])
+    stops = np.r_[starts[1:], ch.size]
+    return [(int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
+
+
+# --------------------------------------------------------------------------- files
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _atomic_write(path: Path, write: Callable[[Any], None]) -> None:
+    """Write through ``write(fileobj)`` to a temp file beside ``path``, fsync, replace."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    _fsync_dir(path.parent)
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    if isinstance(o, set | frozenset | tuple):
+        return list(o)
+    return str(o)
+
+
+def _write_json(path: Path, obj: Any) -> None:
+    text = json.dumps(obj, indent=2, default=_json_default) + "\n"
+    _atomic_write(path, lambda f: f.write(text.encode("utf-8")))
+
+
+def _read_sweep_json(out: Path) -> dict | None:
+    p = out / "sweep.json"
+    if not p.exists():
+        return None
+    try:
+        d = json.loads(p.read_text(encoding="utf-8"))
+        if not isinstance(d, dict) or d.get("format") != _FORMAT:
+            raise ValueError("not a sweep.json")
+        return d
+    except (OSError, ValueError) as e:
+        raise InvalidConfig(
+            f"{p} is unreadable or not a sweep record ({e}); use another --out or delete it."
+        ) from None
+
+
+def _shard_path(out: Path, i: int) -> Path:
+    return out / "shards" / f"chunk_{i:05d}.parquet"
+
+
+def _write_shard(path: Path, df: pd.DataFrame, info: Mapping[str, Any]) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    md = dict(table.schema.metadata or {})
+    md[_SHARD_KEY] = json.dumps(dict(info), default=_json_default).encode("utf-8")
+    table = table.replace_schema_metadata(md)
+    _atomic_write(path, lambda f: pq.write_table(table, f))
+
+
+def _read_shard(path: Path, fingerprint: str, chunk: int, job_ids: np.ndarray):
+    """The shard's Arrow table and info if it is complete and belongs here, else None."""
+    import pyarrow.parquet as pq
+
+    if not path.is_file():
+        return None
+    try:
+        table = pq.read_table(path)
+        info = json.loads((table.schema.metadata or {})[_SHARD_KEY])
+        jobs = np.asarray(table.column("job").to_numpy(), dtype=np.int64)
+    except Exception:  # any unreadable or partial shard is recomputed
+        return None
+    if info.get("fingerprint") != fingerprint or info.get("chunk") != chunk:
+        return None
+    if jobs.shape != job_ids.shape or not np.array_equal(np.sort(jobs), job_ids):
+        return None
+    return table, info
+
+
+def _check_out_dir(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise InvalidConfig(f"output {out} exists and is not a directory; use another --out.")
+
+
+def _refuse_other_sweep(out: Path, stored: dict | None, spec: SweepSpec) -> None:
+    if stored is not None and stored.get("fingerprint") != spec.fingerprint:
+        raise InvalidConfig(
+            f"{out} holds the results of a different sweep (name {stored.get('name')!r}, "
+            f"fingerprint {stored.get('fingerprint')}, this one {spec.name!r} "
+            f"{spec.fingerprint}); use another --out or delete it."
+        )
+
+
+# --------------------------------------------------------------------------- running
+
+
+def _fmt_duration(s: float) -> str:
+    s = round(s)
+    h, rem = divmod(s, 3600)
+    m, sec = divmod(rem, 60)
+    if h:
+        return f"{h} h {m:02d} min"
+    if m:
+        return f"{m} min {sec:02d} s"
+    return f"{sec} s"
+
+
+def _plan_lines(
+    spec: SweepSpec,
+    jobs: pd.DataFrame,
+    n_chunks: int,
+    chunk_size: int,
+    done_rows: int,
+    seconds_per_rollout: float | None,
+) -> list[str]:
+    nh = len(spec.heel_angles_deg)
+    ng = len(spec.gains)
+    per = {
+        "FF": "1",
+        "HS": f"{nh} heel angle(s)",
+        "FF+HAC": f"{ng} gain set(s)",
+        "HS+HAC": f"{ng} gain set(s) x {nh} heel angle(s)",
+    }
+    k = len(spec.configs())
+    n = len(jobs)
+    lines = [
+        f"sweep {spec.name!r}: {n} rollouts in {n_chunks} chunk(s) of up to {chunk_size}",
+        f"  {len(spec.experiments)} experiment(s) ({', '.join(e.name for e in spec.experiments)})"
+        f" x {spec.terrains} terrain(s) x {k} rollout(s) per terrain",
+        "  per terrain: " + " + ".join(f"{v} {per[v]}" for v in spec.variants) + f" = {k}",
+        f"  gains: {', '.join(g.name for g in spec.gains)}; heel angles [deg]: "
+        f"{', '.join(f'{a:g}' for a in spec.heel_angles_deg)}; steps: {spec.steps}; "
+        f"seed: {spec.seed}",
+    ]
+    if done_rows:
+        lines.append(f"  already done: {done_rows} rollouts (resumed), {n - done_rows} to run")
+    remaining = n - done_rows
+    if seconds_per_rollout is not None and seconds_per_rollout > 0:
+        lines.append(
+            f"  estimated time: {_fmt_duration(remaining * seconds_per_rollout)} "
+            f"({seconds_per_rollout:g} s per rollout)"
+        )
+    else:
+        lines.append("  estimated time: unknown")
+    return lines
+
+
+def _command_line() -> str:
+    argv = list(sys.argv)
+    if not argv or not argv[0]:
+        return "the same command"
+    head = Path(argv[0]).name
+    if head == "__main__.py":
+        head = "python -m mjx_landing"
+    return shlex.join([head, *argv[1:]])
+
+
+def _merge_chunk(jobs: pd.DataFrame, res: Any, i: int) -> pd.DataFrame:
+    if not isinstance(res, pd.DataFrame):
+        raise ChunkResultError(
+            f"run_chunk must return a pandas DataFrame for chunk {i}, got {type(res).__name__}."
+        )
+    if "job" not in res.columns:
+        raise ChunkResultError(f"run_chunk's result for chunk {i} has no 'job' column; keep it.")
+    want = jobs["job"].to_numpy()
+    got = np.asarray(res["job"].to_numpy(), dtype=np.int64)
+    if got.shape != want.shape or not np.array_equal(np.sort(got), want):
+        raise ChunkResultError(
+            f"run_chunk's result for chunk {i} has {got.size} rows with job ids that differ "
+            f"from its {want.size} jobs; return one row per job, each job id once."
+        )
+    extra = [c for c in res.columns if c not in jobs.columns]
+    r = res[["job", *extra]].copy()
+    r["job"] = got
+    merged = jobs.merge(r, on="job", how="left", validate="one_to_one")
+    merged = merged.sort_values("job", kind="stable").reset_index(drop=True)
+    from mjx_landing import stats
+
+    try:
+        stats.validate_results(merged, strict=True)
+    except stats.ResultsTableError as e:
+        raise ChunkResultError(f"run_chunk's result for chunk {i}: {e}") from e
+    return merged
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out_dir: str | Path,
+    run_chunk: Callable[[pd.DataFrame], pd.DataFrame],
+    *,
+    chunk_size: int | None = None,
+    dry_run: bool = False,
+    progress: bool = True,
+    meta: Mapping[str, Any] | None = None,
+    seconds_per_rollout: float | None = None,
+    command: str | None = None,
+) -> pd.DataFrame:
+    """Run (or resume) every rollout of ``spec`` chunk by chunk into ``out_dir``.
+
+    ``run_chunk(jobs)`` gets a chunk of the jobs table (:func:`expand`) and returns one
+    row per job with its ``job`` column plus the metric columns of the results
+    contract; job columns of the table win over same-named result columns. Finished
+    chunks are written as shards and skipped on the next run of the same sweep; a
+    folder of another sweep is refused before anything runs. ``chunk_size`` overrides
+    ``spec.chunk_size`` on a fresh folder (a resumed folder keeps its own).
+    ``dry_run``: print the plan, write nothing, return the jobs table. Otherwise returns
+    the results table (also in ``out_dir/results.parquet``, see :func:`finalize`).
+    ``command``: the command shown in the resume hint (default: ``sys.argv``).
+    """
+    t0 = time.perf_counter()
+    out = Path(out_dir)
+    _check_out_dir(out)
+    stored = _read_sweep_json(out)
+    _refuse_other_sweep(out, stored, spec)
+    c = _check_chunk_size(spec.chunk_size if chunk_size is None else chunk_size)
+    if stored is not None and stored.get("chunk_size") != c:
+        old = _check_chunk_size(stored.get("chunk_size"))
+        if chunk_size is not None:
+            print(
+                f"note: {out} was started with chunk size {old}; resuming with it "
+                f"(not {c}), as the job order depends on it.",
+                file=sys.stderr,
+            )
+        c = old
+    jobs = expand(spec, chunk_size=c)
+    bounds = chunk_bounds(jobs)
+    fp = spec.fingerprint
+    job_ids = jobs["job"].to_numpy()
+
+    done: set[int] = set()
+    if out.is_dir():
+        for i, (a, b) in enumerate(bounds):
+            if _read_shard(_shard_path(out, i), fp, i, job_ids[a:b]) is not None:
+                done.add(i)
+    done_rows = sum(b - a for i, (a, b) in enumerate(bounds) if i in done)
+
+    if dry_run:
+        for line in _plan_lines(spec, jobs, len(bounds), c, done_rows, seconds_per_rollout):
+            print(line)
+        print(f"  dry run: nothing written to {out}")
+        return jobs
+
+    (out / "shards").mkdir(parents=True, exist_ok=True)
+    if stored is None:
+        _write_json(
+            out / "sweep.json",
+            {
+                "format": _FORMAT,
+                "engine_version": ENGINE_VERSION,
+                "fingerprint": fp,
+                "name": spec.name,
+                "chunk_size": c,
+                "n_rollouts": len(jobs),
+                "n_chunks": len(bounds),
+                "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+                "source": spec.source,
+                "spec": spec.to_dict(),
+            },
+        )
+
+    from tqdm.auto import tqdm
+
+    pbar = tqdm(
+        total=len(jobs),
+        initial=done_rows,
+        unit="rollout",
+        desc=spec.name,
+        disable=None if progress else True,
+        dynamic_ncols=True,
+    )
+    computed = 0
+    current = 0
+    try:
+        for i, (a, b) in enumerate(bounds):
+            if i in done:
+                continue
+            current = i
+            chunk_jobs = jobs.iloc[a:b].reset_index(drop=True)
+            tc = time.perf_counter()
+            res = run_chunk(chunk_jobs.copy())
+            seconds = time.perf_counter() - tc
+            merged = _merge_chunk(chunk_jobs, res, i)
+            info = {
+                "fingerprint": fp,
+                "chunk": i,
+                "n_rows": len(merged),
+                "seconds": seconds,
+                "engine_version": ENGINE_VERSION,
+            }
+            _write_shard(_shard_path(out, i), merged, info)
+            computed += 1
+            pbar.update(len(merged))
+    except BaseException as e:
+        pbar.close()
+        saved = len(done) + computed
+        kind = (
+            "interrupted" if isinstance(e, KeyboardInterrupt) else f"stopped ({type(e).__name__})"
+        )
+        print(
+            f"{kind} at chunk {current + 1}/{len(bounds)}: {saved} chunk(s) are saved in "
+            f"{out / 'shards'}; run the same command again to resume: "
+            f"{command or _command_line()}",
+            file=sys.stderr,
+        )
+        raise
+    pbar.close()
+    run_info = {
+        "resumed_chunks": len(done),
+        "computed_chunks": computed,
+        "elapsed_s": round(time.perf_counter() - t0, 3),
+    }
+    return finalize(out, meta, run_info=run_info)
+
+
+def finalize(
+    out_dir: str | Path,
+    meta: Mapping[str, Any] | None = None,
+    *,
+    run_info: Mapping[str, Any] | None = None,
+) -> pd.DataFrame:
+    """Concatenate a finished sweep's shards into ``results.parquet`` and write ``run.json``.
+
+    Checks every chunk is present (else :class:`InvalidConfig`: rerun the sweep) and the
+    results contract; ``run.json`` is the previous ``run.json`` updated with ``meta``
+    and the engine's facts (``run_info`` from :func:`run_sweep`; environment and git
+    commit unless ``meta`` gives them). Returns the results table as read back.
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from mjx_landing import stats
+
+    out = Path(out_dir)
+    stored = _read_sweep_json(out) if out.is_dir() else None
+    if stored is None:
+        raise InvalidConfig(f"{out} holds no sweep.json; run the sweep into it first.")
+    spec = SweepSpec.from_dict(stored.get("spec", {}), source=str(out / "sweep.json"))
+    if spec.fingerprint != stored.get("fingerprint"):
+        raise InvalidConfig(
+            f"{out / 'sweep.json'} does not match this engine (version {ENGINE_VERSION}, "
+            f"recorded {stored.get('engine_version')}); rerun the sweep into another --out."
+        )
+    c = _check_chunk_size(stored.get("chunk_size"))
+    jobs = expand(spec, chunk_size=c)
+    job_ids = jobs["job"].to_numpy()
+    tables, missing, compute_s = [], [], 0.0
+    for i, (a, b) in enumerate(chunk_bounds(jobs)):
+        got = _read_shard(_shard_path(out, i), spec.fingerprint, i, job_ids[a:b])
+        if got is None:
+            missing.append(i)
+            continue
+        table, info = got
+        compute_s += float(info.get("seconds", 0.0))
+        tables.append(table.replace_schema_metadata(None))
+    if missing:
+        raise InvalidConfig(
+            f"{out} is incomplete: {len(missing)} of {len(tables) + len(missing)} chunk(s) are "
+            f"missing or unreadable (first: {_shard_path(out, missing[0]).name}); run the "
+            "sweep command again to compute them."
+        )
+    table = pa.concat_tables(tables, promote_options="permissive").sort_by("job")
+    df = table.to_pandas()
+    if not np.array_equal(df["job"].to_numpy(), job_ids):
+        raise ChunkResultError(f"the shards in {out} do not hold each job exactly once.")
+    stats.validate_results(df, strict=True)
+    _atomic_write(out / "results.parquet", lambda f: pq.write_table(table, f))
+
+    run: dict[str, Any] = {}
+    if (out / "run.json").is_file():
+        try:
+            prev = json.loads((out / "run.json").read_text(encoding="utf-8"))
+            run = prev if isinstance(prev, dict) else {}
+        except (OSError, ValueError):
+            run = {}
+    run.update(dict(meta or {}))
+    if "environment" not in (meta or {}):
+        run["environment"] = environment_meta()
+    if "git_commit" not in (meta or {}):
+        run["git_commit"] = git_commit()
+    n = len(df)
+    run.update(
+        {
+            "sweep": spec.name,
+            "fingerprint": spec.fingerprint,
+            "engine_version": ENGINE_VERSION,
+            "n_rollouts": n,
+            "n_chunks": len(tables),
+            "chunk_size": c,
+            "compute_s": round(compute_s, 3),
+            "seconds_per_rollout": compute_s / n if n else None,
+            "results": "results.parquet",
+            "finished_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        }
+    )
+    run.update(dict(run_info or {}))
+    _write_json(out / "run.json", run)
+    return pd.read_parquet(out / "results.parquet")
+
+
+# --------------------------------------------------------------------------- provenance
+
+
+def git_commit() -> str:
+    """Short commit hash of the package's repository, or ``"unknown"``."""
+    if not (PACKAGE_ROOT / ".git").exists():
+        return "unknown"
+    try:
+        res = subprocess.run(
+            ["git", "-C", str(PACKAGE_ROOT), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    h = res.stdout.strip()
+    return h if res.returncode == 0 and h else "unknown"
+
+
+_ENV_DISTS = (
+    "mjx-landing",
+    "numpy",
+    "pandas",
+    "pyarrow",
+    "jax",
+    "jaxlib",
+    "mujoco",
+    "mujoco-mjx",
+)
+
+
+def _version(dist: str) -> str:
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def environment_meta(dists: Iterable[str] | None = None) -> dict[str, str]:
+    """Python, platform and package versions (read from metadata, nothing imported)."""
+    names: Sequence[str] = _ENV_DISTS if dists is None else tuple(dists)
+    env = {"python": platform.python_version(), "platform": platform.platform()}
+    env.update({d: _version(d) for d in names})
+    return env

@@ -1,0 +1,1 @@
+"""Shared fixtures. Compiled functions live in session fixtures so each compiles once."""

@@ -1,0 +1,166 @@
+"""Walking: physics split, controller inputs (MJX vs MuJoCo C), standing, a batched walk.
+
+MJX compiles slowly on 2 CPU cores, so every compiled rollout is built once per session
+and reused; horizons are short. Long walks belong to the CLI and benchmarks.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from mjx_landing import rollout, wbc
+from mjx_landing.exceptions import InvalidConfig
+from mjx_landing.robot import RobotIndex, measure_mjx, measure_mujoco
+from mjx_landing.walk import WalkSetup, run_mujoco
+
+# float32 MJX against float64 MuJoCo C after identical inputs: relative rounding of
+# 1.2e-7 amplified by the kinematic chain and by mass-matrix entries spanning
+# 0.02..67 kg; 1e-4 relative (with an absolute floor per quantity) is ~1000 ulp.
+F32_RTOL = 1e-4
+# Batch vs single in float32: the same program on the same inputs, vmapped or not;
+# XLA may fuse differently, so allow rounding-level drift accumulated over the walk.
+BATCH_ATOL_QPOS = 1e-4  # m or rad
+
+
+@pytest.fixture(scope="session")
+def m_c():
+    from mjx_landing import model as model_lib
+
+    return model_lib.load_model()
+
+
+@pytest.fixture(scope="session")
+def idx(m_c):
+    return RobotIndex.from_model(m_c)
+
+
+def _perturbed(m_c, seed=0):
+    rng = np.random.default_rng(seed)
+    d = rollout.initial_data(m_c)
+    d.qpos[7:] += rng.normal(0, 0.05, m_c.nq - 7)
+    d.qvel[:] = rng.normal(0, 0.3, m_c.nv)
+    mujoco.mj_forward(m_c, d)
+    return d
+
+
+def test_split_step_equals_mjx_step_and_measure_matches_mujoco(m_c, idx):
+    """post_control(pre_control(d)) is mjx.step; measure_mjx equals measure_mujoco."""
+    m = mjx.put_model(m_c)
+    d_c = _perturbed(m_c)
+    d_c.ctrl[:] = np.random.default_rng(1).normal(0, 20, m_c.nu)
+    dx = mjx.put_data(m_c, d_c)
+
+    @jax.jit
+    def both(dx):
+        d1 = rollout.pre_control(m, dx)
+        return rollout.post_control(m, d1), mjx.step(m, dx), measure_mjx(m, d1, idx)
+
+    split, ref, rs = both(dx)
+    np.testing.assert_array_equal(np.asarray(split.qpos), np.asarray(ref.qpos))
+    np.testing.assert_array_equal(np.asarray(split.qvel), np.asarray(ref.qvel))
+
+    mujoco.mj_forward(m_c, d_c)
+    rc = measure_mujoco(m_c, d_c, idx)
+    for name in rs._fields:
+        if name in ("time", "floor_contact", "ft_force", "ft_torque"):
+            continue
+        a, b = np.asarray(getattr(rs, name), np.float64), np.asarray(getattr(rc, name))
+        scale = max(1.0, float(np.abs(b).max()))
+        np.testing.assert_allclose(a, b, rtol=0, atol=F32_RTOL * scale, err_msg=name)
+
+
+def test_schedule_consistent():
+    s = WalkSetup.create("HS", 3)
+    sch, plan = s.schedule, s.plan
+    assert sch.liftoff.sum() == plan.n_swings == 4
+    assert sorted(set(sch.land_slot[sch.land_slot >= 0])) == list(range(plan.n_swings))
+    assert sorted(set(sch.slip_end_slot[sch.slip_end_slot >= 0])) == list(range(plan.n_swings))
+    # A swinging foot is never planned in stance; in double support nobody swings.
+    sw = sch.swing_foot
+    assert np.all(~plan.stance[sw == 0, 0]) and np.all(~plan.stance[sw == 1, 1])
+    assert np.all(sw[plan.stance.all(axis=1)] == -1)
+    # HS rolls after each touchdown; FF never does.
+    assert (sch.roll_phase < 1).any() and np.all(WalkSetup.create("FF", 3).schedule.roll_phase == 1)
+
+
+def test_bad_walk_arguments():
+    with pytest.raises(InvalidConfig, match="unknown walking style"):
+        WalkSetup.create("XX", 2)
+    with pytest.raises(InvalidConfig, match="steps"):
+        WalkSetup.create("FF", -1)
+    with pytest.raises(InvalidConfig):
+        WalkSetup.create("HS", 2, heel_angle_deg=25.0)
+    with pytest.raises(InvalidConfig):
+        wbc.WBCConfig(foot_kp=-1.0)
+
+
+def test_standing_reference_path_holds_home():
+    """The controller on MuJoCo C (float64, exact physics) holds `home` for 2 s."""
+    s = WalkSetup.create("FF", 0, t_init=1.0, t_final=1.0)
+    met, log, _ = run_mujoco(s)
+    summary = rollout.summarize(met, s.plan, s.rcfg)
+    assert summary["success"], summary
+    q0 = s.idx.q_home
+    drift = np.abs(log.qpos[:, :3] - q0[:3]).max(axis=0)
+    assert drift.max() < 0.01, drift  # pelvis stays within 1 cm of home
+    assert summary["com_tracking_rms_m"] < 0.005
+    assert summary["zmp_outside_support_ticks"] == 0
+
+
+@pytest.fixture(scope="session")
+def short_walk():
+    """A 1-step (+ closing step) FF walk: setup, vmapped and single compiled rollouts."""
+    s = WalkSetup.create("FF", 1, t_init=0.6, t_final=0.8)
+    w = s.walker()
+    sim = rollout.make_simulate(w)
+    sched = rollout.pad_schedule(w, s.schedule)
+    rng = np.random.default_rng(7)
+    q = np.repeat(s.idx.q_home[None], 4, axis=0)
+    q[:, 7:] += rng.normal(0, 0.01, (4, s.m_c.nq - 7))  # small joint perturbations
+    batch = jax.jit(jax.vmap(sim, in_axes=(None, 0, None)))
+    single = jax.jit(sim)
+    return s, w, sched, q, batch, single
+
+
+def test_short_batched_walk_walks(short_walk):
+    s, w, sched, q, batch, _ = short_walk
+    met, log, _ = batch(w.m, s.initial_batch(q), sched)
+    for i in range(q.shape[0]):
+        mi = jax.tree_util.tree_map(lambda a, i=i: np.asarray(a[i]), met)
+        summary = rollout.summarize(mi, s.plan, s.rcfg)
+        assert summary["success"], (i, summary)
+        assert summary["foot_placement_error_max_m"] < 0.01
+        assert summary["com_tracking_rms_m"] < 0.01
+    # It moved forward by one step (0.30 m): the closing step brings both feet there.
+    travel = np.asarray(log.qpos[:, -1, 0] - log.qpos[:, 0, 0])
+    np.testing.assert_allclose(travel, 0.30, atol=0.03)
+
+
+def test_batch_equals_loop_of_single_rollouts(short_walk):
+    s, w, sched, q, batch, single = short_walk
+    _, log_b, _ = batch(w.m, s.initial_batch(q), sched)
+    d0 = s.initial_batch(q)
+    for i in range(q.shape[0]):
+        d_i = jax.tree_util.tree_map(lambda a, i=i: a[i], d0)
+        _, log_i, _ = single(w.m, d_i, sched)
+        np.testing.assert_allclose(
+            np.asarray(log_b.qpos[i]), np.asarray(log_i.qpos), atol=BATCH_ATOL_QPOS
+        )
+
+
+def test_diverged_rollout_does_not_poison_the_batch(short_walk):
+    """One robot starting in a broken state fails alone; the others still walk."""
+    s, w, sched, q, batch, _ = short_walk
+    d0 = s.initial_batch(q)
+    qvel = np.zeros((q.shape[0], s.m_c.nv), np.float32)
+    qvel[1, 6:] = 1e4  # absurd joint speeds: diverges at once
+    d0 = d0.replace(qvel=jnp.asarray(qvel))
+    met, log, _ = batch(w.m, d0, sched)
+    fails = np.asarray(met.failure)
+    assert fails[1] != 0 and np.all(fails[[0, 2, 3]] == 0)
+    assert np.all(np.isfinite(np.asarray(log.qpos)))
