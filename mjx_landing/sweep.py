@@ -3,7 +3,7 @@
 The engine never simulates: :func:`run_sweep` calls an injected ``run_chunk(jobs) ->
 results`` for each chunk of rollout jobs (the MJX simulator in the CLI, a fake in the
 tests). This module imports neither JAX nor MuJoCo at module level; only validating
-inline HAC gains loads :mod:`mjx_landing.hac` (and with it JAX), lazily.
+inline HAC gains uses :mod:`mjx_landing.gains` (numpy only).
 
 Sweep file (TOML; every field is checked and unknown fields are rejected):
 
@@ -410,7 +410,7 @@ def _parse_experiments(raw: list, src: str) -> tuple[Experiment, ...]:
 
 
 def _parse_gains(raw: list, src: str) -> tuple[GainSet, ...]:
-    from mjx_landing import hac  # lazy: hac imports JAX
+    from mjx_landing import gains as hac  # JAX-free
 
     out: list[GainSet] = []
     presets = ", ".join(hac.GAIN_SETS)
