@@ -153,6 +153,139 @@ def _cmd_walk(args: argparse.Namespace) -> int:
     return 0 if summary["success"] else 1
 
 
+def _device_kind() -> str:
+    import jax
+
+    d = jax.devices()[0]
+    return f"{d.platform}:{d.device_kind}"
+
+
+def _run_sweep_cmd(spec, out, args, title: str) -> int:
+    """Shared by `table2` and `sweep`: run or resume, then write the report."""
+    import time
+
+    from mjx_landing import report, sweep
+
+    if args.dry_run:
+        sweep.run_sweep(
+            spec, out, lambda jobs: None, dry_run=True, seconds_per_rollout=args.estimate
+        )
+        return 0
+    import jax
+
+    from mjx_landing import experiment
+
+    on_gpu = jax.default_backend() != "cpu"
+    print(f"device: {_device_kind()} ({len(jax.devices())} device(s))", flush=True)
+    runner = experiment.ChunkRunner(spec.chunk_size)
+    t0 = time.perf_counter()
+    meta = {
+        "command": " ".join(sys.argv),
+        "device": _device_kind(),
+        "seed": spec.seed,
+        "config": spec.to_dict(),
+        "gpu": on_gpu,
+    }
+    df = sweep.run_sweep(spec, out, runner, meta=meta)
+    wall = time.perf_counter() - t0
+    sweep.finalize(out, {**meta, "wall_time_s": wall})
+    paths = report.write_table2(
+        df,
+        out,
+        title=title,
+        meta={"device": meta["device"], "seed": spec.seed, "wall time [s]": round(wall, 1)},
+    )
+    names = ", ".join(p.name for p in (paths.md, paths.csv, paths.png))
+    print(f"wrote {out}/results.parquet, run.json, {names}")
+    print(paths.md.read_text())
+    return 0
+
+
+def _gains_for_sweep(value: str):
+    g = _gains_arg(value)
+    if isinstance(g, str):
+        return [g]
+    from pathlib import Path
+
+    from mjx_landing.gains import make_gains
+
+    vals = make_gains(g)
+    return [{"name": Path(value).stem, **{n: list(map(float, getattr(vals, n))) for n in "mbk"}}]
+
+
+def _cmd_table2(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from mjx_landing import sweep
+    from mjx_landing.exceptions import MjxLandingError
+
+    if args.terrains is not None and args.terrains <= 0:
+        return _fail(f"--terrains must be a positive integer, got {args.terrains}.")
+    try:
+        overrides: dict = {"seed": args.seed}
+        if args.terrains is None:
+            import jax
+
+            # The same command scales up where there is an accelerator.
+            args.terrains = 16 if jax.default_backend() == "cpu" else 1000
+        overrides["terrains"] = args.terrains
+        if args.gains is not None:
+            overrides["gains"] = _gains_for_sweep(args.gains)
+        if args.chunk_size is not None:
+            overrides["chunk_size"] = args.chunk_size
+        spec = sweep.load_sweep(args.config or "table2", overrides=overrides)
+    except MjxLandingError as e:
+        return _fail(str(e))
+    return _run_sweep_cmd(spec, Path(args.out), args, "Table II: landing success on uneven terrain")
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from mjx_landing import sweep
+    from mjx_landing.exceptions import MjxLandingError
+
+    try:
+        spec = sweep.load_sweep(args.file)
+    except MjxLandingError as e:
+        return _fail(str(e))
+    return _run_sweep_cmd(spec, Path(args.out), args, f"Sweep {spec.name}")
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from mjx_landing import report
+
+    try:
+        paths = report.rebuild_report(args.dir)
+    except (FileNotFoundError, ValueError) as e:
+        return _fail(str(e))
+    print(f"wrote {paths.md}, {paths.csv}, {paths.png}")
+    return 0
+
+
+def _cmd_figures(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    names = ("fig3", "fig5", "fig6", "fig7")
+    which = args.only or list(names)
+    bad = [w for w in which if w not in names]
+    if bad:
+        return _fail(f"unknown figure {bad[0]!r}: use any of {', '.join(names)}.")
+    from mjx_landing import figures
+
+    for p in figures.write_all(Path(args.out), which):
+        print(f"wrote {p} (and its CSV)")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.batch is not None and any(b <= 0 for b in args.batch):
+        return _fail("--batch sizes must be positive integers.")
+    from mjx_landing import bench
+
+    return bench.main(args.quick, args.json, args.batch)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mjx-landing",
@@ -181,6 +314,48 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p_walk.add_argument("--out", default="out/walk", help="output directory")
     p_walk.set_defaults(func=_cmd_walk)
+
+    def sweep_flags(p):
+        p.add_argument("--out", required=True, help="output directory (resumable)")
+        p.add_argument("--dry-run", action="store_true", help="print the plan, run nothing")
+        p.add_argument(
+            "--estimate", type=float, default=None, help="seconds per rollout for --dry-run"
+        )
+
+    p_t2 = sub.add_parser("table2", help="the paper's Table II on N random terrains per experiment")
+    p_t2.add_argument(
+        "--terrains", type=int, default=None, help="terrains per experiment (CPU 16, GPU 1000)"
+    )
+    p_t2.add_argument("--seed", type=int, default=0, help="master seed of the terrains")
+    p_t2.add_argument(
+        "--gains", default=None, help="HAC gain set (small|proposed|large) or FILE.toml"
+    )
+    p_t2.add_argument(
+        "--config", default=None, help="sweep TOML to start from (sweeps/table2.toml)"
+    )
+    p_t2.add_argument("--chunk-size", type=int, default=None, help="rollouts per batch/chunk")
+    sweep_flags(p_t2)
+    p_t2.set_defaults(func=_cmd_table2)
+
+    p_sw = sub.add_parser("sweep", help="run a sweep defined in a TOML file (see sweeps/)")
+    p_sw.add_argument("file", help="sweeps/FILE.toml or a sweep name")
+    sweep_flags(p_sw)
+    p_sw.set_defaults(func=_cmd_sweep)
+
+    p_f = sub.add_parser("figures", help="the paper's Fig. 3, 5, 6, 7 from our own rollouts")
+    p_f.add_argument("--out", required=True, help="output directory")
+    p_f.add_argument("--only", nargs="+", default=None, help="a subset: fig3 fig5 fig6 fig7")
+    p_f.set_defaults(func=_cmd_figures)
+
+    p_b = sub.add_parser("bench", help="throughput: MJX physics, full loop, MuJoCo C")
+    p_b.add_argument("--quick", action="store_true", help="a short run for the CPU")
+    p_b.add_argument("--json", default=None, help="write the rows as JSON here")
+    p_b.add_argument("--batch", type=int, nargs="+", default=None, help="batch sizes")
+    p_b.set_defaults(func=_cmd_bench)
+
+    p_rep = sub.add_parser("report", help="rebuild table2.md/csv/png from a sweep's results")
+    p_rep.add_argument("dir", help="a sweep output directory")
+    p_rep.set_defaults(func=_cmd_report)
     return parser
 
 
@@ -190,8 +365,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 0
+    from mjx_landing.exceptions import MjxLandingError
+
     try:
         return int(args.func(args))
+    except MjxLandingError as e:
+        return _fail(str(e))
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

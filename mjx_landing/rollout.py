@@ -26,7 +26,7 @@ from mjx_landing import qp as qp_lib
 from mjx_landing import wbc
 from mjx_landing.robot import RobotIndex, measure_mjx
 
-COLD_ITERATIONS = 400  # QP iterations of the cold solve that seeds the first warm start
+COLD_ITERATIONS = 30  # QP iterations of the cold solve that seeds the first warm start
 
 # Failure modes (codes 1..5); 0 = none.
 FAILURE_MODES = ("nan", "fell", "tilt", "body_contact", "not_still")
@@ -88,6 +88,8 @@ class Metrics(NamedTuple):
     peak_force: jax.Array  # (S,) N peak sensor normal force around each touchdown
     slip_ref: jax.Array  # (S, 2) m sole xy shortly after each touchdown
     slip: jax.Array  # (S,) m sole xy drift from then until the foot lifts again
+    foot_z_err: jax.Array  # (S,) m max |z_d* - z| of the landing foot in its impact window
+    foot_zvel_err: jax.Array  # (S,) m/s max |z_d*' - z'| likewise (x_d* as HAC modifies it)
     final_com_speed: jax.Array  # () m/s
 
 
@@ -152,6 +154,8 @@ def init_metrics(n_swings: int, dtype) -> Metrics:
         peak_force=jnp.zeros((n_swings,), dtype),
         slip_ref=jnp.zeros((n_swings, 2), dtype),
         slip=jnp.zeros((n_swings,), dtype),
+        foot_z_err=jnp.zeros((n_swings,), dtype),
+        foot_zvel_err=jnp.zeros((n_swings,), dtype),
         final_com_speed=z,
     )
 
@@ -231,6 +235,11 @@ class Monitor:
         s0 = jnp.where(ok, row.slip_start_slot, -1)
         s1 = jnp.where(ok, row.slip_end_slot, -1)
         fz = f[foot_of(imp), 2]
+        kf = foot_of(imp)
+        tracked = refs.foot_task[kf] > 0.5  # error of the pose task, while it is active
+        z_err = jnp.where(tracked, jnp.abs(refs.foot_pos[kf, 2] - rs.sole_pos[kf, 2]), 0.0)
+        zv_err = jnp.where(tracked, jnp.abs(refs.foot_vel[kf, 2] - rs.sole_vel[kf, 2]), 0.0)
+        i_imp = jnp.maximum(imp, 0)
         slip_ref = _scatter(met.slip_ref, s0, rs.sole_pos[foot_of(s0), :2])
         drift = jnp.linalg.norm(rs.sole_pos[foot_of(s1), :2] - slip_ref[jnp.maximum(s1, 0)])
         met = Metrics(
@@ -248,6 +257,10 @@ class Monitor:
             ),
             slip_ref=slip_ref,
             slip=_scatter(met.slip, s1, drift),
+            foot_z_err=_scatter(met.foot_z_err, imp, jnp.maximum(met.foot_z_err[i_imp], z_err)),
+            foot_zvel_err=_scatter(
+                met.foot_zvel_err, imp, jnp.maximum(met.foot_zvel_err[i_imp], zv_err)
+            ),
             final_com_speed=jnp.where(ok, jnp.linalg.norm(rs.com_vel), met.final_com_speed),
         )
         sample = Log(
@@ -410,5 +423,7 @@ def summarize(met, plan, rcfg: RolloutConfig) -> dict:
         "zmp_outside_support_max_m": float(met.zmp_outside_max),
         "peak_contact_force_n": [float(f) for f in met.peak_force[:n]],
         "slip_max_m": float(met.slip[:n][done].max()) if done.any() else 0.0,
+        "foot_z_error_m": float(met.foot_z_err[:n].max()) if n else 0.0,
+        "foot_z_vel_error_mps": float(met.foot_zvel_err[:n].max()) if n else 0.0,
         "final_com_speed_mps": float(met.final_com_speed),
     }

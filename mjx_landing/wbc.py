@@ -59,7 +59,7 @@ class WBCConfig:
     w_reg_qdd: float = 1e-4
     w_reg_beta: float = 1e-6  # beta in N
     joint_limit_horizon: float = 0.05  # s, joint limits as acceleration bounds
-    qp_iterations: int = 60  # per control tick, warm-started from the previous tick
+    qp_iterations: int = 8  # interior-point iterations per tick, warm-started (qp.py)
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():

@@ -1,0 +1,185 @@
+"""`mjx-landing bench`: throughput of the walking scene on whatever device JAX has.
+
+Per batch size (doubling until throughput stops growing or memory runs out):
+physics-only MJX steps/s on the Experiment 2 terrain scene (no controller), the full
+loop (2 kHz physics, 1 kHz whole-body QP, HAC, uneven terrain) in physics steps/s and
+simulated seconds per wall second, the controller's share of the time, compile time
+(apart) and device memory per rollout. In the same run, MuJoCo C physics on every CPU
+core, so the speed-up is a ratio measured side by side.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from mujoco import mjx
+
+from mjx_landing import experiment, rollout
+from mjx_landing import terrain as terrain_lib
+
+
+def _timed(fn, *args, repeats: int = 2):
+    t0 = time.perf_counter()
+    compiled = fn.lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(compiled(*args))  # warm-up
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        best = min(best, time.perf_counter() - t0)
+    return compile_s, best
+
+
+def _peak_bytes() -> int | None:
+    """Peak device bytes in use so far (process-wide: an upper bound for later batches)."""
+    try:
+        stats = jax.devices()[0].memory_stats()
+    except Exception:  # noqa: BLE001 - CPU backends may not implement it
+        return None
+    return None if not stats else int(stats.get("peak_bytes_in_use", 0))
+
+
+def _mujoco_worker(args):
+    xml, steps = args
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        mujoco.mj_step(m, d)
+    return steps / (time.perf_counter() - t0)
+
+
+def mujoco_c_steps_per_s(m_c, steps: int = 20000, cores: int | None = None) -> dict:
+    """MuJoCo C physics (zero torque, from `home`) on every core: total steps/s."""
+    import mujoco
+
+    cores = cores or os.cpu_count() or 1
+    path = "/tmp/_mjx_landing_bench.xml"
+    mujoco.mj_saveLastXML(path, m_c)
+    xml = open(path).read()
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(cores) as pool:
+        rates = pool.map(_mujoco_worker, [(xml, steps)] * cores)
+    return {"cores": cores, "steps_per_s": float(np.sum(rates))}
+
+
+def run(
+    batches: list[int],
+    *,
+    ticks: int = 2000,
+    physics_steps: int = 2000,
+    quick: bool = False,
+    mujoco_cores: int | None = None,
+    stop_when_flat: bool = True,
+) -> list[dict]:
+    """Benchmark rows, one per batch size (see module docstring)."""
+    device = jax.devices()[0]
+    dev = f"{device.platform}:{device.device_kind}"
+    rows = []
+    best = 0.0
+    runner = None
+    for B in batches:
+        try:
+            runner = experiment.ChunkRunner(B, verbose=False)
+            c = runner._compiled("exp2", {}, 10)
+            sched = jax.tree_util.tree_map(lambda a: a[:ticks], c.sched)
+            jobs_vp = jax.tree_util.tree_map(
+                lambda a, B=B: jnp.broadcast_to(jnp.asarray(a, jnp.float32), (B,) + np.shape(a)),
+                c.setup.variant._replace(hac=np.float64(1.0)),
+            )
+            samples = terrain_lib.sample_batch(c.preset, c.layout, 0, np.arange(B))
+            mx_b, in_axes = terrain_lib.batch_model(c.mx, c.tile_ids, samples)
+            sim = rollout.make_simulate(c.setup.walker(c.mx))
+            full = jax.jit(jax.vmap(sim, in_axes=(in_axes, 0, None, 0)))
+            compile_full, t_full = _timed(full, mx_b, c.d0, sched, jobs_vp)
+            mem = _peak_bytes()
+
+            def physics(m, d):
+                def body(d, _):
+                    return mjx.step(m, d), None
+
+                return jax.lax.scan(body, d, None, length=physics_steps)[0].qpos
+
+            phys = jax.jit(jax.vmap(physics, in_axes=(in_axes, 0)))
+            compile_phys, t_phys = _timed(phys, mx_b, c.d0)
+        except Exception as e:  # noqa: BLE001 - out of memory ends the doubling
+            if "RESOURCE_EXHAUSTED" in str(e) or "out of memory" in str(e).lower():
+                rows.append({"batch": B, "device": dev, "error": "out of memory"})
+                break
+            raise
+        n_phys_full = B * ticks * rollout.RolloutConfig().physics_per_control
+        e2e = n_phys_full / t_full
+        phys_rate = B * physics_steps / t_phys
+        t_phys_equiv = n_phys_full / phys_rate
+        row = {
+            "batch": B,
+            "device": dev,
+            "physics_steps_per_s": phys_rate,
+            "end_to_end_steps_per_s": e2e,
+            "sim_seconds_per_wall_second": e2e * float(c.setup.m_c.opt.timestep),
+            "controller_share": max(0.0, 1.0 - t_phys_equiv / t_full),
+            "compile_s": compile_full,
+            "compile_physics_s": compile_phys,
+            "memory_per_rollout_bytes": (mem // B) if mem else None,
+        }
+        rows.append(row)
+        if stop_when_flat and e2e < 1.1 * best:
+            break
+        best = max(best, e2e)
+    if runner is not None:
+        ref = mujoco_c_steps_per_s(c.setup.m_c, steps=5000 if quick else 20000, cores=mujoco_cores)
+        for r in rows:
+            r["mujoco_c_cores"] = ref["cores"]
+            r["mujoco_c_physics_steps_per_s"] = ref["steps_per_s"]
+            if "physics_steps_per_s" in r:
+                r["physics_speedup_vs_mujoco_c"] = r["physics_steps_per_s"] / ref["steps_per_s"]
+    return rows
+
+
+def markdown(rows: list[dict]) -> str:
+    head = (
+        "| batch | physics steps/s | end-to-end steps/s | sim-s/s | controller share | "
+        "compile [s] | memory/rollout [MB] | MuJoCo C steps/s (cores) |\n"
+        "|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = []
+    for r in rows:
+        if "error" in r:
+            lines.append(f"| {r['batch']} | {r['error']} | | | | | | |")
+            continue
+        mem = r["memory_per_rollout_bytes"]
+        lines.append(
+            f"| {r['batch']} | {r['physics_steps_per_s']:,.0f} | "
+            f"{r['end_to_end_steps_per_s']:,.0f} | {r['sim_seconds_per_wall_second']:.1f} | "
+            f"{r['controller_share']:.0%} | {r['compile_s']:.0f} | "
+            f"{'' if mem is None else f'{mem / 1e6:.1f}'} | "
+            f"{r.get('mujoco_c_physics_steps_per_s', float('nan')):,.0f} "
+            f"({r.get('mujoco_c_cores', '')}) |"
+        )
+    return head + "\n".join(lines) + "\n"
+
+
+def main(quick: bool, json_path: str | None, batches: list[int] | None = None) -> int:
+    if batches is None:
+        if quick:
+            batches = [4, 8]
+        else:
+            batches = [256 * 2**i for i in range(8)]
+    ticks = 300 if quick else 2000
+    rows = run(batches, ticks=ticks, physics_steps=ticks * 2, quick=quick)
+    print(f"device: {rows[0]['device']}; horizon {ticks} control ticks ({ticks * 2} physics steps)")
+    print(markdown(rows))
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump(rows, f, indent=2)
+    return 0

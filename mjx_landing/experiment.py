@@ -1,0 +1,169 @@
+"""Landing experiments on terrain: the simulator behind `table2` and `sweep`.
+
+`ChunkRunner` is the `run_chunk` of `sweep.run_sweep`: a chunk of rollout jobs (one
+terrain preset, many trials x variants) becomes one vmapped MJX rollout, with the
+terrain (batched tile poses), the variant (FF/HS, heel angle, HAC and its gains) as
+per-rollout arrays. One compiled program serves every chunk of a sweep: the chunk is
+padded to the sweep's chunk size.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+from mujoco import mjx
+
+from mjx_landing import controller as ctl
+from mjx_landing import gains as gains_lib
+from mjx_landing import rollout
+from mjx_landing import terrain as terrain_lib
+from mjx_landing.walk import WalkSetup
+
+
+@dataclass
+class _Compiled:
+    setup: WalkSetup
+    mx: mjx.Model
+    layout: terrain_lib.TileLayout
+    tile_ids: np.ndarray
+    preset: terrain_lib.TerrainPreset
+    fn: object
+    sched: ctl.Schedule
+    d0: mjx.Data
+    in_axes: object
+    compile_s: float
+
+
+def load_terrain(ref: str, overrides: dict | None) -> terrain_lib.TerrainPreset:
+    """A preset by name or path, with field overrides (e.g. {"height_range": [0, 0.02]})."""
+    preset = terrain_lib.load_preset(ref)
+    if overrides:
+        fields = dict(preset.__dict__)
+        for k, v in overrides.items():
+            if k not in fields:
+                from mjx_landing.exceptions import InvalidConfig
+
+                raise InvalidConfig(
+                    f"terrain override {k!r} is not a field of preset {preset.name!r}: "
+                    f"use one of {', '.join(sorted(fields))}."
+                )
+            fields[k] = tuple(v) if isinstance(v, list) else v
+        preset = type(preset)(**fields)
+    return preset
+
+
+def variant_batch(jobs: pd.DataFrame) -> ctl.VariantParams:
+    """VariantParams with a leading axis over the jobs (numpy float64)."""
+    vps = []
+    for row in jobs.itertuples():
+        if row.hac:
+            g = gains_lib.HACGains(
+                *(np.asarray(json.loads(getattr(row, f"gains_{n}")), float) for n in "mbk")
+            )
+        else:
+            g = gains_lib.make_gains("proposed")  # unused: HAC is off
+        vps.append(ctl.variant_params(row.style, float(row.heel_angle_deg), bool(row.hac), g))
+    return jax.tree_util.tree_map(lambda *a: np.stack(a), *vps)
+
+
+class ChunkRunner:
+    """Callable jobs -> results for `sweep.run_sweep`, caching compiled programs."""
+
+    def __init__(self, batch_size: int, *, log_every: int = 0, verbose: bool = True):
+        self.batch_size = int(batch_size)
+        self.log_every = log_every
+        self.verbose = verbose
+        self._cache: dict[tuple, _Compiled] = {}
+        self.last_logs = None
+
+    def _compiled(self, terrain_ref: str, overrides: dict, steps: int) -> _Compiled:
+        key = (terrain_ref, json.dumps(overrides, sort_keys=True), steps)
+        if key in self._cache:
+            return self._cache[key]
+        preset = load_terrain(terrain_ref, overrides)
+        base = WalkSetup.create("HS", steps)
+        m_c, layout, ids = terrain_lib.build_terrain_model(
+            preset, base.plan.footstep_pos, base.plan.footstep_foot
+        )
+        rcfg = rollout.RolloutConfig(log_every=self.log_every)
+        setup = WalkSetup.create("HS", steps, m_c=m_c, rcfg=rcfg)
+        mx = mjx.put_model(m_c)
+        w = setup.walker(mx)
+        sim = rollout.make_simulate(w)
+        sched = rollout.pad_schedule(w, setup.schedule)
+        B = self.batch_size
+        d1 = setup.initial_batch()
+        d0 = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (B,) + a.shape), d1)
+        trials = np.zeros(B, int)
+        mx_b, in_axes = terrain_lib.batch_model(
+            mx, ids, terrain_lib.sample_batch(preset, layout, 0, trials)
+        )
+        vp = jax.tree_util.tree_map(
+            lambda a: jnp.broadcast_to(jnp.asarray(a, jnp.float32), (B,) + np.shape(a)),
+            setup.variant,
+        )
+        fn = jax.jit(jax.vmap(sim, in_axes=(in_axes, 0, None, 0)))
+        if self.verbose:
+            print(f"compiling the batched rollout ({B} rollouts, {preset.name}) ...", flush=True)
+        t0 = time.perf_counter()
+        compiled = fn.lower(mx_b, d0, sched, vp).compile()
+        c = _Compiled(
+            setup, mx, layout, ids, preset, compiled, sched, d0, in_axes,
+            time.perf_counter() - t0,
+        )  # fmt: skip
+        self._cache[key] = c
+        return c
+
+    def __call__(self, jobs: pd.DataFrame) -> pd.DataFrame:
+        first = jobs.iloc[0]
+        overrides = json.loads(first.overrides) if isinstance(first.overrides, str) else {}
+        c = self._compiled(first.terrain, overrides, int(first.steps))
+        n = len(jobs)
+        B = self.batch_size
+        if n > B:
+            raise ValueError(f"a chunk of {n} jobs exceeds the compiled batch size {B}")
+        padded = pd.concat([jobs] + [jobs.iloc[[0]]] * (B - n), ignore_index=True)
+        seeds = padded.seed.to_numpy()
+        samples = [
+            terrain_lib.sample_terrain(c.preset, c.layout, int(s), int(t))
+            for s, t in zip(seeds, padded.trial.to_numpy(), strict=True)
+        ]
+        samples = terrain_lib.TerrainSample(*(np.stack(x) for x in zip(*samples, strict=True)))
+        mx_b, _ = terrain_lib.batch_model(c.mx, c.tile_ids, samples)
+        vp = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float32), variant_batch(padded))
+        met, log, _ = jax.block_until_ready(c.fn(mx_b, c.d0, c.sched, vp))
+        met = jax.tree_util.tree_map(np.asarray, met)
+        self.last_logs = log if self.log_every else None
+        rows = []
+        for i in range(n):
+            mi = jax.tree_util.tree_map(lambda a, i=i: a[i], met)
+            s = rollout.summarize(mi, c.setup.plan, c.setup.rcfg)
+            peak = s["peak_contact_force_n"]
+            rows.append(
+                {
+                    "job": int(jobs.job.iloc[i]),
+                    "success": bool(s["success"]),
+                    "failure_mode": s["failure_mode"],
+                    "failure_time_s": (
+                        float(s["failure_time_s"]) if s["failure_time_s"] else np.nan
+                    ),
+                    "steps_completed": int(s["steps_completed"]),
+                    "peak_impact_force_n": float(max(peak)) if peak else np.nan,
+                    "foot_placement_error_max_m": s["foot_placement_error_max_m"],
+                    "foot_z_error_m": s["foot_z_error_m"],
+                    "foot_z_vel_error_mps": s["foot_z_vel_error_mps"],
+                    "com_error_rms_m": s["com_tracking_rms_m"],
+                    "zmp_error_rms_m": s["zmp_tracking_rms_m"],
+                    "slip_max_m": s["slip_max_m"],
+                    "severity": float(samples.max_height[i]),
+                    "max_height_m": float(samples.max_height[i]),
+                    "max_tilt_deg": float(np.rad2deg(samples.max_tilt[i])),
+                }
+            )
+        return pd.DataFrame(rows)

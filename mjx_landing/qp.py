@@ -1,0 +1,596 @@
+"""Dense, fixed-iteration, differentiable QP solver in pure JAX (primal-dual interior point).
+
+Solves
+
+    minimize    1/2 x'Px + q'x
+    subject to  Ax = b,  Gx <= h,  lb <= x <= ub
+
+with qpsolvers' names for the data (`QP`) and qpsolvers' sign convention for the duals
+(`Solution`). It is written for the whole-body controller, which calls it 1000 times per
+simulated second inside `jit` + `vmap` over thousands of rollouts and differentiates
+through it, so:
+
+* every shape is fixed at trace time and checked then (`ValueError` naming the field);
+* it runs a fixed number of iterations in `lax.scan` -- no data-dependent loop, no
+  while_loop -- so it jits and vmaps, and reverse-mode `jax.grad` goes through the
+  unrolled iterations;
+* it is dense (n = 60 in the controller, where a 60x60 Cholesky factor is cheap);
+* the dtype follows the inputs (float32 or float64);
+* it never produces NaN/inf on a valid (convex, feasible) problem, for any iteration
+  count: every division is guarded and infinite bounds never meet arithmetic.
+
+Why an interior-point method and not OSQP-style ADMM
+----------------------------------------------------
+The issue recommended dense OSQP-style ADMM (Ruiz equilibration, per-row rho with x1000
+on equalities, alpha = 1.6, segment-wise rho adaptation). That was built and measured
+first, on the controller-shaped family of `tests/qp_problems.py`: its contact forces are
+determined only through a 1e-6..1e-4 regularization in the null space of the
+floating-base equations, which makes the problem far too ill-conditioned for a
+first-order method. Cold-start relative error of ADMM vs qpsolvers (worst of 12 problems):
+float32: 0.86 at 25 iterations, 0.80 at 100, 0.45..0.71 at 400, 0.37 at 3000 (still not
+converging: float32 round-off); float64: 0.45 at 400, 0.15 at 2000, 2.8e-3 at 8000. The
+target is 1e-3 in float32, and one ADMM iteration costs ~1/20 of an interior-point
+iteration, so ADMM would need > 3000 iterations to be worth it and does not reach 1e-3 in
+float32 at all. Mehrotra's predictor-corrector interior-point method reaches 1e-3 in
+float32 in `DEFAULT_ITERATIONS` and 1e-6 in float64 in `FLOAT64_ITERATIONS`, and its
+convergence does not depend on the conditioning.
+
+Algorithm
+---------
+Inequality rows are stacked as [G; -I; I] x <= [h; -lb; ub], with slacks s > 0 and duals
+z > 0; rows whose bound is infinite are masked out (they never touch arithmetic), and a
+variable with lb == ub is fixed: it starts at lb, its Newton step is 0 and its `z_box` is
+whatever closes stationarity. Equality rows keep their own multipliers y.
+
+Each iteration (one Mehrotra predictor-corrector step, Nocedal & Wright ch. 16.6):
+
+1. Form H = P + G' diag(z/s) G + diag(z/s of the bound rows), regularize its diagonal
+   relatively (`Settings.reg`), Cholesky-factor it, invert the triangular factor by
+   recursive blocking (matmuls only: batched triangular solves are slow on XLA:CPU and
+   serial on GPUs), and factor the equality Schur complement A H^-1 A' (+ `reg_dual`, so
+   redundant or zero equality rows stay solvable) the same way.
+2. Predictor (affine) direction, Mehrotra's centring sigma = (mu_aff / mu)^3, corrector
+   direction, then `Settings.correctors` of Gondzio's centrality correctors -- all with
+   the one factorization (every solve is a few matvecs).
+3. Step `step_fraction` (0.99) of the way to the boundary, the same length for primal
+   and dual variables.
+
+The start point is Mehrotra's heuristic applied to the least-squares solution of the KKT
+system with unit weights. The barrier parameter never goes below `mu_floor` times its
+value at the start point (float32 round-off would otherwise make s underflow), and
+the weights z/s are capped at `weight_max`. Step lengths and the centring parameter are
+`stop_gradient`'ed: the derivative then is that of the Newton iteration for fixed step
+lengths, which converges to the implicit-function derivative at the solution.
+
+Warm start: x, y and the duals of a previous `Solution` are used; slacks are recomputed
+for the new problem and s, z are lifted to at least `warm_margin` so that the new
+iterate is interior.
+"""
+
+from __future__ import annotations
+
+import operator
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+__all__ = [
+    "DEFAULT_ITERATIONS",
+    "FLOAT64_ITERATIONS",
+    "QP",
+    "Settings",
+    "Solution",
+    "WARM_START_ITERATIONS",
+    "solve",
+]
+
+DEFAULT_ITERATIONS = 14
+"""Default iteration count: cold start, float32, relative error <= 1e-3 on the family."""
+
+FLOAT64_ITERATIONS = 20
+"""Iterations for relative error <= 1e-6 in float64 (cold start) on the family."""
+
+WARM_START_ITERATIONS = 8
+"""Iterations for relative error <= 1e-3 in float32 warm-started from the previous tick."""
+
+# Bounds at or beyond this magnitude count as "no bound" (as +-inf).
+_BIG = 1e20
+INIT_K = 0.5
+
+
+class QP(NamedTuple):
+    """Quadratic program, qpsolvers' names and meaning.
+
+    minimize 1/2 x'Px + q'x subject to Ax = b, Gx <= h, lb <= x <= ub.
+
+    Absent fields (None) mean no such constraint: `A`/`b` and `G`/`h` must be None
+    together (zero rows), `lb = None` means -inf, `ub = None` means +inf. Zero-row
+    `A` (0, n) / `G` (0, n) work too. Infinite entries of `lb`/`ub`/`h` (or beyond
+    1e20 in magnitude) mean no bound on that entry; `lb == ub` fixes a variable. Only the
+    symmetric part of `P` matters (it is symmetrized).
+    """
+
+    P: jax.Array
+    """(n, n) positive semidefinite cost matrix."""
+    q: jax.Array
+    """(n,) linear cost."""
+    A: jax.Array | None = None
+    """(m_eq, n) equality matrix, or None."""
+    b: jax.Array | None = None
+    """(m_eq,) equality right-hand side, or None."""
+    G: jax.Array | None = None
+    """(m_in, n) inequality matrix, or None."""
+    h: jax.Array | None = None
+    """(m_in,) inequality right-hand side (+inf: no constraint), or None."""
+    lb: jax.Array | None = None
+    """(n,) lower bounds (-inf: none), or None."""
+    ub: jax.Array | None = None
+    """(n,) upper bounds (+inf: none), or None."""
+
+
+class Solution(NamedTuple):
+    """Result of `solve`; a pytree, so it vmaps, and it warm starts the next `solve`.
+
+    Duals follow qpsolvers' convention: P x + q + A'y_eq + G'z_ineq + z_box = 0 at the
+    optimum, z_ineq >= 0, z_box < 0 where the lower bound is active and > 0 where the
+    upper bound is active. All fields are in the original (unscaled) units and the dtype
+    of the problem; x and the duals are all the state a warm start needs.
+    """
+
+    x: jax.Array
+    """(n,) primal solution."""
+    y_eq: jax.Array
+    """(m_eq,) multipliers of Ax = b (qpsolvers' `y`), any sign."""
+    z_ineq: jax.Array
+    """(m_in,) multipliers of Gx <= h (qpsolvers' `z`), >= 0."""
+    z_box: jax.Array
+    """(n,) multipliers of lb <= x <= ub (qpsolvers' `z_box`): < 0 lower, > 0 upper."""
+    primal_residual: jax.Array
+    """() max(|Ax - b|_inf, max(Gx - h)+, max(lb - x)+, max(x - ub)+), as qpsolvers."""
+    dual_residual: jax.Array
+    """() |Px + q + A'y_eq + G'z_ineq + z_box|_inf, as qpsolvers."""
+    gap: jax.Array
+    """() complementarity sum_i slack_i * dual_i over all inequality and bound rows
+    (slacks clipped at 0), the interior-point duality gap; 0 at the optimum."""
+
+
+class Settings(NamedTuple):
+    """Solver constants (static: a different Settings compiles a different solver).
+
+    Pairs are (float32 value, float64 value), picked by the problem's dtype.
+    """
+
+    correctors: int = 1
+    """Gondzio centrality correctors per iteration (each: one more solve, no refactor)."""
+    step_fraction: float = 0.99
+    """Fraction of the step to the boundary of s, z > 0 that is taken."""
+    reg: tuple = (1e-8, 1e-13)
+    """Relative diagonal regularization of H: H_ii (1 + reg) + reg * tiny. Relative, so
+    that the controller's 1e-6-curvature force directions are not damped, while the
+    factorization of a merely semidefinite H stays safe."""
+    reg_dual: tuple = (1e-6, 1e-12)
+    """Relative (+ absolute, same value) regularization of the equality Schur complement:
+    keeps redundant equality rows (duplicates, zero rows) solvable."""
+    mu_floor: tuple = (1e-12, 1e-20)
+    """Barrier parameter floor, relative to its value at the start point."""
+    weight_max: float = 1e15
+    """Cap on the barrier weights z/s (finite, safely below float32's max)."""
+    warm_margin: float = 1e-2
+    """Warm start: s and z are lifted to at least this (times the scale of the row)."""
+    aug: float = 1.0
+    """Augmented-Lagrangian weight rho A'A in K, relative to mean(diag P)/mean(diag A'A)."""
+
+
+# ----------------------------------------------------------------------------- checks
+
+
+def _shape_error(field: str, got: tuple, want: tuple, why: str) -> ValueError:
+    return ValueError(f"QP.{field} has shape {got}, expected {want} {why}")
+
+
+def _canonicalize(qp: QP):
+    """Validate shapes (trace time), pick the dtype, fill absent fields."""
+    if not isinstance(qp, QP):
+        raise TypeError(f"solve expects a QP, got {type(qp).__name__}")
+    present = [jnp.asarray(v) for v in qp if v is not None]
+    dtype = jnp.result_type(*present)
+    if not jnp.issubdtype(dtype, jnp.floating):
+        dtype = jnp.result_type(float)  # ints etc.: JAX's default float
+
+    def arr(v):
+        return None if v is None else jnp.asarray(v, dtype)
+
+    P, q, A, b, G, h, lb, ub = (arr(v) for v in qp)
+    if P.ndim != 2 or P.shape[0] != P.shape[1]:
+        raise ValueError(f"QP.P has shape {P.shape}, expected a square (n, n) matrix")
+    n = P.shape[0]
+    if q.shape != (n,):
+        raise _shape_error("q", q.shape, (n,), "to match P's size")
+    for mat, vec, M, v in (("A", "b", A, b), ("G", "h", G, h)):
+        if (M is None) != (v is None):
+            raise ValueError(f"QP.{mat} and QP.{vec} must both be given or both be None")
+        if M is None:
+            continue
+        if M.ndim != 2 or M.shape[1] != n:
+            raise _shape_error(mat, M.shape, ("m", n), "to match P's size")
+        if v.shape != (M.shape[0],):
+            raise _shape_error(vec, v.shape, (M.shape[0],), f"to match {mat}'s rows")
+    for name, v in (("lb", lb), ("ub", ub)):
+        if v is not None and v.shape != (n,):
+            raise _shape_error(name, v.shape, (n,), "to match P's size")
+    if A is None:
+        A, b = jnp.zeros((0, n), dtype), jnp.zeros((0,), dtype)
+    if G is None:
+        G, h = jnp.zeros((0, n), dtype), jnp.zeros((0,), dtype)
+    if lb is None:
+        lb = jnp.full((n,), -jnp.inf, dtype)
+    if ub is None:
+        ub = jnp.full((n,), jnp.inf, dtype)
+    P = 0.5 * (P + P.T)
+    return QP(P, q, A, b, G, h, lb, ub), dtype
+
+
+def _check_warm_start(ws: Solution, n: int, m_eq: int, m_in: int) -> None:
+    if not isinstance(ws, Solution):
+        raise TypeError(f"warm_start must be a Solution, got {type(ws).__name__}")
+    want = {"x": (n,), "y_eq": (m_eq,), "z_ineq": (m_in,), "z_box": (n,)}
+    for field, shape in want.items():
+        got = jnp.shape(getattr(ws, field))
+        if got != shape:
+            raise ValueError(
+                f"warm_start.{field} has shape {got}, expected {shape} to match the QP"
+            )
+
+
+# ------------------------------------------------------------------- interior point
+
+
+class _Data(NamedTuple):
+    """The problem with inequality rows stacked as [G; -I; I] x <= h ("rows", m_in + 2n)."""
+
+    P: jax.Array  # (n, n)
+    q: jax.Array  # (n,)
+    A: jax.Array  # (m_eq, n)
+    b: jax.Array  # (m_eq,)
+    G: jax.Array  # (m_in, n)
+    h: jax.Array  # (m_in + 2n,) [h; -lb; ub], 0 where not act
+    act: jax.Array  # (m_in + 2n,) bool: the row exists (finite bound, variable not fixed)
+    free: jax.Array  # (n,) bool: not fixed by lb == ub
+    x_fixed: jax.Array  # (n,) value of fixed variables (0 elsewhere)
+    Af: jax.Array  # (m_eq, n) A with the columns of fixed variables zeroed
+    rho: jax.Array  # () augmented-Lagrangian weight, see `_factor`
+    PA: jax.Array  # (n, n) P + rho Af'Af
+
+
+class _State(NamedTuple):
+    x: jax.Array  # (n,)
+    y: jax.Array  # (m_eq,)
+    z: jax.Array  # (m_in + 2n,) duals of the rows: > 0 on act rows, 0 elsewhere
+    s: jax.Array  # (m_in + 2n,) slacks of the rows: > 0 on act rows, 1 elsewhere
+
+
+class _Factor(NamedTuple):
+    Li: jax.Array  # (n, n) inverse Cholesky factor of K (regularized H; fixed: identity)
+    V: jax.Array  # (n, m_eq) Li A_free'
+    Lsi: jax.Array  # (m_eq, m_eq) inverse Cholesky factor of V'V (regularized)
+
+
+def _gmul(d: _Data, x):
+    """[G; -I; I] x."""
+    return jnp.concatenate([d.G @ x, -x, x])
+
+
+def _gtmul(d: _Data, w):
+    """[G; -I; I]' w."""
+    m_in, n = d.G.shape
+    return d.G.T @ w[:m_in] - w[m_in : m_in + n] + w[m_in + n :]
+
+
+def _tri_inv(L):
+    """Inverse of a lower-triangular matrix by recursive 2x2 blocking: matmuls only.
+
+    [[L11, 0], [L21, L22]]^-1 = [[L11^-1, 0], [-L22^-1 L21 L11^-1, L22^-1]]. Batched
+    triangular solves with a matrix right-hand side are slow on XLA:CPU (and serial on
+    GPUs), while this is a handful of small matmuls, and it turns every solve into matvecs.
+    """
+    n = L.shape[-1]
+    if n == 0:
+        return L
+    if n == 1:
+        return 1.0 / L
+    k = n // 2
+    A = _tri_inv(L[:k, :k])
+    C = _tri_inv(L[k:, k:])
+    B = -(C @ (L[k:, :k] @ A))
+    top = jnp.concatenate([A, jnp.zeros((k, n - k), L.dtype)], 1)
+    return jnp.concatenate([top, jnp.concatenate([B, C], 1)], 0)
+
+
+def _regularized(M, rel, absolute):
+    """M + diag(rel |M_ii| + absolute): relative, so it never swamps small curvatures."""
+    return M + jnp.diag(rel * jnp.abs(jnp.diagonal(M)) + absolute)
+
+
+def _factor(d: _Data, w, reg, reg_dual) -> _Factor:
+    """Factor the reduced Newton matrix for row weights w = z / s (0 on absent rows).
+
+    K = P + rho A'A + G' diag(w) G + diag(w_bounds): the augmented-Lagrangian term rho A'A
+    (compensated in `_newton`'s right-hand side, so the step is unchanged) makes K
+    positive definite when P is only semidefinite in directions that the equalities pin.
+    """
+    m_in, n = d.G.shape
+    H = d.PA + d.G.T @ (w[:m_in, None] * d.G)
+    H = H + jnp.diag(w[m_in : m_in + n] + w[m_in + n :])
+    f = d.free.astype(H.dtype)
+    # Fixed variables never move: their rows and columns of K become the identity.
+    K = f[:, None] * H * f[None, :] + jnp.diag(1 - f)
+    absolute = reg * 1e-6 * jnp.mean(jnp.abs(jnp.diagonal(K)))
+    Li = _tri_inv(jnp.linalg.cholesky(_regularized(K, reg, absolute)))
+    V = Li @ d.Af.T
+    Lsi = _tri_inv(jnp.linalg.cholesky(_regularized(V.T @ V, reg_dual, reg_dual)))
+    return _Factor(Li, V, Lsi)
+
+
+def _newton(d: _Data, fac: _Factor, r1, r2):
+    """Solve [H A'; A 0] [dx; dy] = [r1; r2] (regularized) via the Schur complement on A.
+
+    With K = H + rho A'A the first row becomes K dx + A'dy = r1 + rho A'r2 (same solution).
+    """
+    t = fac.Li @ (r1 + d.rho * (d.Af.T @ r2))
+    dy = fac.Lsi.T @ (fac.Lsi @ (fac.V.T @ t - r2))
+    dx = fac.Li.T @ (t - fac.V @ dy)
+    return dx, dy
+
+
+def _max_step(v, dv, act):
+    """Largest a in [0, 1] with v + a dv >= 0 on act rows; no division by zero."""
+    neg = act & (dv < 0)
+    ratio = jnp.where(neg, v / jnp.where(neg, -dv, 1.0), 1.0)
+    return jnp.minimum(jnp.min(ratio, initial=1.0), 1.0)
+
+
+def _residuals(d: _Data, st: _State):
+    f = d.free.astype(st.x.dtype)
+    r_d = f * (d.P @ st.x + d.q + d.A.T @ st.y + _gtmul(d, st.z))
+    r_e = d.A @ st.x - d.b
+    r_i = jnp.where(d.act, _gmul(d, st.x) + st.s - d.h, 0.0)
+    return r_d, r_e, r_i
+
+
+def _direction(d: _Data, st: _State, fac: _Factor, w, r_d, r_e, r_i, r_c):
+    """Newton direction for residuals r_d, r_e, r_i and complementarity target r_c.
+
+    Eliminates ds = -r_i - [G;-I;I] dx and dz = (r_c - z ds) / s, which leaves
+    (H) dx + A'dy = -r_d - [G;-I;I]'(r_c / s + w r_i) and A dx = -r_e.
+    """
+    f = d.free.astype(st.x.dtype)
+    s_safe = jnp.where(d.act, st.s, 1.0)
+    r1 = -f * (r_d + _gtmul(d, jnp.where(d.act, r_c / s_safe + w * r_i, 0.0)))
+    dx, dy = _newton(d, fac, r1, -r_e)
+    ds = jnp.where(d.act, -r_i - _gmul(d, dx), 0.0)
+    dz = jnp.where(d.act, (r_c - st.z * ds) / s_safe, 0.0)
+    return dx, dy, dz, ds
+
+
+def _step_length(st: _State, dirn, act):
+    return jnp.minimum(_max_step(st.s, dirn[3], act), _max_step(st.z, dirn[2], act))
+
+
+def _ipm_step(d: _Data, st: _State, mu_min, s: Settings, reg, reg_dual) -> _State:
+    """One Mehrotra predictor-corrector iteration with Gondzio correctors."""
+    act = d.act
+    n_act = jnp.maximum(jnp.sum(act), 1).astype(st.x.dtype)
+    s_safe = jnp.where(act, st.s, 1.0)
+    w = jnp.minimum(jnp.where(act, st.z / s_safe, 0.0), s.weight_max)
+    fac = _factor(d, w, reg, reg_dual)
+    r_d, r_e, r_i = _residuals(d, st)
+    sz = jnp.where(act, st.s * st.z, 0.0)
+    mu = jnp.sum(sz) / n_act
+
+    # Predictor (affine scaling) direction and Mehrotra's centring parameter.
+    aff = _direction(d, st, fac, w, r_d, r_e, r_i, -sz)
+    a = lax.stop_gradient(_step_length(st, aff, act))
+    ds_a, dz_a = aff[3], aff[2]
+    mu_aff = jnp.sum(jnp.where(act, (st.s + a * ds_a) * (st.z + a * dz_a), 0.0)) / n_act
+    ratio = mu_aff / jnp.maximum(mu, mu_min)
+    sigma = lax.stop_gradient(jnp.clip(ratio, 0.0, 1.0) ** 3)
+    target = jnp.maximum(sigma * mu, mu_min)
+
+    # Corrector: centring plus the second-order term, same factorization.
+    r_c = jnp.where(act, -sz - ds_a * dz_a + target, 0.0)
+    dirn = _direction(d, st, fac, w, r_d, r_e, r_i, r_c)
+    a = lax.stop_gradient(_step_length(st, dirn, act))
+
+    # Gondzio's centrality correctors: move the complementarity products of a point
+    # beyond the current step back into [0.1, 10] x target; keep if the step grows.
+    zeros = (jnp.zeros_like(r_d), jnp.zeros_like(r_e), jnp.zeros_like(r_i))
+    for _ in range(s.correctors):
+        a_t = jnp.minimum(1.0, 1.5 * a + 0.1)
+        v = (st.s + a_t * dirn[3]) * (st.z + a_t * dirn[2])
+        vt = jnp.clip(v, 0.1 * target, 10.0 * target)
+        corr = jnp.where(act, jnp.maximum(vt - v, -10.0 * target), 0.0)
+        extra = _direction(d, st, fac, w, *zeros, corr)
+        trial = tuple(u + e for u, e in zip(dirn, extra, strict=True))
+        a_new = lax.stop_gradient(_step_length(st, trial, act))
+        keep = a_new >= 1.01 * a
+        dirn = tuple(jnp.where(keep, t, u) for t, u in zip(trial, dirn, strict=True))
+        a = jnp.where(keep, a_new, a)
+
+    a = jnp.minimum(1.0, s.step_fraction * a)
+    dx, dy, dz, ds = dirn
+    # Tiny floors keep z/s finite (and its derivative) however long the run is.
+    floor = jnp.finfo(st.x.dtype).tiny ** 0.5
+    z = jnp.where(act, jnp.maximum(st.z + a * dz, floor), 0.0)
+    s_new = jnp.where(act, jnp.maximum(st.s + a * ds, floor), 1.0)
+    return _State(st.x + a * dx, st.y + a * dy, z, s_new)
+
+
+def _mehrotra_shift(s, z, act, k=0.5):
+    """Mehrotra's starting-point heuristic (Nocedal & Wright, 16.6) on the act rows."""
+    big = jnp.asarray(jnp.inf, s.dtype)
+    ds = jnp.maximum(-1.5 * jnp.min(jnp.where(act, s, big), initial=big), 0.0)
+    dz = jnp.maximum(-1.5 * jnp.min(jnp.where(act, z, big), initial=big), 0.0)
+    s = jnp.where(act, s + jnp.where(jnp.isfinite(ds), ds, 0.0), 0.0)
+    z = jnp.where(act, z + jnp.where(jnp.isfinite(dz), dz, 0.0), 0.0)
+    sz = jnp.sum(s * z)
+    tiny = jnp.finfo(s.dtype).tiny
+    s = s + jnp.where(act, k * sz / jnp.maximum(jnp.sum(z), tiny), 0.0)
+    z = z + jnp.where(act, k * sz / jnp.maximum(jnp.sum(s), tiny), 0.0)
+    # Degenerate start (all slacks exactly 0, e.g. x = 0 on x >= 0 rows): use ones.
+    s = jnp.where(act, jnp.where(s > 0, s, 1.0), 1.0)
+    z = jnp.where(act, jnp.where(z > 0, z, 1.0), 0.0)
+    return s, z
+
+
+def _cold_start(d: _Data, reg, reg_dual) -> _State:
+    """Least-squares KKT solution with unit weights, s = h - Gx, z = -s, then shifted."""
+    dtype = d.P.dtype
+    m = d.h.shape[0]
+    x0 = jnp.where(d.free, 0.0, d.x_fixed)
+    st = _State(x0, jnp.zeros_like(d.b), jnp.zeros((m,), dtype), jnp.ones((m,), dtype))
+    w = d.act.astype(dtype)
+    fac = _factor(d, w, reg, reg_dual)
+    r_d, r_e, _ = _residuals(d, st)
+    r_i = jnp.where(d.act, _gmul(d, x0) - d.h, 0.0)
+    f = d.free.astype(dtype)
+    dx, y = _newton(d, fac, -f * (r_d + _gtmul(d, r_i)), -r_e)
+    x = x0 + dx
+    slack = jnp.where(d.act, d.h - _gmul(d, x), 0.0)
+    s, z = _mehrotra_shift(slack, -slack, d.act, INIT_K)
+    return _State(x, y, z, s)
+
+
+def _warm_state(d: _Data, ws: Solution, margin) -> _State:
+    m_in, n = d.G.shape
+    x = jnp.where(d.free, ws.x, d.x_fixed)
+    z = jnp.concatenate([ws.z_ineq, jnp.maximum(-ws.z_box, 0.0), jnp.maximum(ws.z_box, 0.0)])
+    slack = d.h - _gmul(d, x)
+    # Lift to the interior relative to the size of each quantity (scale-free).
+    s_scale = jnp.maximum(jnp.max(jnp.where(d.act, jnp.abs(slack), 0.0), initial=0.0), 1e-30)
+    z_scale = jnp.maximum(jnp.max(jnp.where(d.act, jnp.abs(z), 0.0), initial=0.0), 1e-30)
+    s = jnp.where(d.act, jnp.maximum(slack, margin * s_scale), 1.0)
+    z = jnp.where(d.act, jnp.maximum(z, margin * z_scale), 0.0)
+    return _State(x, ws.y_eq, z, s)
+
+
+# ------------------------------------------------------------------------------ solve
+
+
+def solve(
+    qp: QP,
+    *,
+    iterations: int = DEFAULT_ITERATIONS,
+    warm_start: Solution | None = None,
+    settings: Settings = Settings(),
+) -> Solution:
+    """Solve `qp` with a fixed number of interior-point iterations.
+
+    Args:
+      qp: the problem; shapes are checked here, at trace time (`ValueError` naming the
+        field). Any shapes, including zero-row A or G; dtype float32 or float64.
+      iterations: static number of predictor-corrector iterations (one factorization
+        each). `DEFAULT_ITERATIONS` reaches relative error 1e-3 in float32 from a cold
+        start on controller-shaped problems, `FLOAT64_ITERATIONS` 1e-6 in float64, and
+        `WARM_START_ITERATIONS` 1e-3 in float32 from the previous control tick's solution.
+        0 returns the start point.
+      warm_start: a previous `Solution` for a problem of the same shapes, or None (cold
+        start).
+      settings: solver constants, see `Settings`.
+
+    Returns:
+      A `Solution` in the dtype of the inputs.
+    """
+    return _solve(qp, iterations, warm_start, settings, trace=False)
+
+
+def _solve(qp, iterations, warm_start, settings, trace):
+    """`solve`; with trace=True also returns x after every iteration, (iterations, n)."""
+    iterations = operator.index(iterations)
+    if iterations < 0:
+        raise ValueError(f"iterations must be >= 0, got {iterations}")
+    qp, dtype = _canonicalize(qp)
+    P, q, A, b, G, h, lb, ub = qp
+    n, m_eq, m_in = P.shape[0], A.shape[0], G.shape[0]
+    if warm_start is not None:
+        _check_warm_start(warm_start, n, m_eq, m_in)
+    f64 = jnp.finfo(dtype).bits == 64
+    reg, reg_dual, mu_floor = settings.reg[f64], settings.reg_dual[f64], settings.mu_floor[f64]
+
+    # Masks first, so that infinite bounds never meet arithmetic.
+    has_lb_, has_ub_ = lb > -_BIG, ub < _BIG
+    fixed = has_lb_ & has_ub_ & (lb == ub)
+    has_h = h < _BIG
+    has_lb, has_ub = has_lb_ & ~fixed, has_ub_ & ~fixed
+    h0 = jnp.where(has_h, h, 0.0)
+    lb0 = jnp.where(has_lb_, lb, 0.0)
+    ub0 = jnp.where(has_ub_, ub, 0.0)
+    act = jnp.concatenate([has_h, has_lb, has_ub])
+    Af = A * (~fixed).astype(dtype)[None, :]
+    AtA = Af.T @ Af
+    # rho A'A on the scale of P's diagonal (1 if either is 0); compensated exactly.
+    p_scale = jnp.mean(jnp.abs(jnp.diagonal(P)))
+    a_scale = jnp.mean(jnp.diagonal(AtA))
+    rho = jnp.where((p_scale > 0) & (a_scale > 0), p_scale / jnp.where(a_scale > 0, a_scale, 1.0), 1.0)
+    rho = lax.stop_gradient(settings.aug * rho)
+    d = _Data(
+        P=P,
+        q=q,
+        A=A,
+        b=b,
+        G=G,
+        h=jnp.where(act, jnp.concatenate([h0, -lb0, ub0]), 0.0),
+        act=act,
+        free=~fixed,
+        x_fixed=jnp.where(fixed, lb0, 0.0),
+        Af=Af,
+        rho=rho,
+        PA=P + rho * AtA,
+    )
+
+    if warm_start is None:
+        st = _cold_start(d, reg, reg_dual)
+    else:
+        ws = jax.tree.map(lambda a: jnp.asarray(a, dtype), warm_start)
+        st = _warm_state(d, ws, settings.warm_margin)
+    n_act = jnp.maximum(jnp.sum(act), 1).astype(dtype)
+    mu_min = mu_floor * jnp.sum(jnp.where(act, st.s * st.z, 0.0)) / n_act
+    mu_min = lax.stop_gradient(jnp.maximum(mu_min, jnp.finfo(dtype).tiny))
+
+    def step(st, _):
+        st = _ipm_step(d, st, mu_min, settings, reg, reg_dual)
+        return st, (st.x if trace else None)
+
+    st, xs = lax.scan(step, st, None, length=iterations)
+
+    x = st.x
+    y_eq = st.y
+    z_ineq = st.z[:m_in]
+    z_box = st.z[m_in + n :] - st.z[m_in : m_in + n]
+    stat = P @ x + q + A.T @ y_eq + G.T @ z_ineq
+    # Fixed variables: their multiplier is whatever closes stationarity.
+    z_box = jnp.where(fixed, -stat, z_box)
+
+    inf = lambda v: jnp.max(jnp.abs(v), initial=0.0)  # noqa: E731
+    pos = lambda v: jnp.max(v, initial=0.0)  # noqa: E731
+    viol_h = jnp.where(has_h, G @ x - h0, 0.0)
+    viol_lb = jnp.where(has_lb_, lb0 - x, 0.0)
+    viol_ub = jnp.where(has_ub_, x - ub0, 0.0)
+    primal = jnp.maximum(
+        jnp.maximum(inf(A @ x - b), pos(viol_h)), jnp.maximum(pos(viol_lb), pos(viol_ub))
+    )
+    dual = inf(stat + z_box)
+    gap = jnp.sum(jnp.maximum(-viol_h, 0.0) * z_ineq)
+    gap += jnp.sum(jnp.where(has_lb, jnp.maximum(-viol_lb, 0.0) * st.z[m_in : m_in + n], 0.0))
+    gap += jnp.sum(jnp.where(has_ub, jnp.maximum(-viol_ub, 0.0) * st.z[m_in + n :], 0.0))
+    sol = Solution(
+        x=x,
+        y_eq=y_eq,
+        z_ineq=z_ineq,
+        z_box=z_box,
+        primal_residual=primal,
+        dual_residual=dual,
+        gap=gap,
+    )
+    return (sol, xs) if trace else sol

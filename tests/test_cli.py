@@ -1,0 +1,80 @@
+"""Command line: every bad input exits non-zero with one sentence, before compiling."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+
+from mjx_landing import cli
+
+
+def _run(argv, capsys):
+    t0 = time.perf_counter()
+    code = cli.main(argv)
+    err = capsys.readouterr().err.strip()
+    # Nothing was compiled: rejecting bad input takes well under the ~minute a compile needs.
+    assert time.perf_counter() - t0 < 20.0
+    return code, err
+
+
+def test_help_and_info(capsys):
+    assert cli.main([]) == 0
+    assert "walk" in capsys.readouterr().out
+    assert cli.main(["info"]) == 0
+    out = capsys.readouterr().out
+    assert "mujoco-mjx" in out and "67.20 kg" in out and "nv=28" in out
+
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["walk", "--style", "XX"], "unknown --style"),
+        (["walk", "--steps", "-2"], "--steps must be >= 0"),
+        (["walk", "--heel-angle", "40"], "0..18"),
+        (["walk", "--backend", "gpu"], "unknown --backend"),
+        (["walk", "--hac", "--gains", "tiny"], "unknown gain set"),
+        (["table2", "--terrains", "0", "--out", "x"], "--terrains must be a positive"),
+        (["table2", "--terrains", "2", "--gains", "huge", "--out", "x"], "unknown gain set"),
+        (["sweep", "sweeps/nope.toml", "--out", "x"], "does not exist"),
+        (["figures", "--out", "x", "--only", "fig9"], "unknown figure"),
+        (["bench", "--batch", "0"], "positive"),
+    ],
+)
+def test_bad_arguments_exit_with_a_sentence(argv, words, capsys):
+    code, err = _run(argv, capsys)
+    assert code != 0
+    assert words in err
+    assert err.count("\n") == 0  # one line
+
+
+def test_malformed_config_and_gain_files(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("terrains = [1, \n")
+    code, err = _run(["table2", "--config", str(bad), "--out", str(tmp_path / "o")], capsys)
+    assert code != 0 and "TOML" in err
+    g = tmp_path / "g.toml"
+    g.write_text("b = [1.0, 2.0, 3.0]\nk = [1.0, -5.0, 3.0]\n")
+    code, err = _run(["table2", "--gains", str(g), "--out", str(tmp_path / "o")], capsys)
+    assert code != 0 and "k2 must be positive" in err
+
+
+def test_out_folder_of_another_sweep_is_refused(tmp_path, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    from mjx_landing import sweep
+
+    record = {"format": sweep._FORMAT, "engine_version": sweep.ENGINE_VERSION}
+    record.update({"fingerprint": "0" * 16, "name": "other"})
+    (out / "sweep.json").write_text(json.dumps(record))
+    code, err = _run(["table2", "--terrains", "2", "--out", str(out)], capsys)
+    assert code != 0 and "different sweep" in err
+
+
+def test_dry_run_counts(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert cli.main(["table2", "--terrains", "3", "--out", str(out), "--dry-run"]) == 0
+    text = capsys.readouterr().out
+    assert "24 rollouts" in text  # 2 experiments x 3 terrains x 4 variants
+    assert not out.exists()
