@@ -24,7 +24,7 @@ from mjx_landing import experiment, rollout
 from mjx_landing import terrain as terrain_lib
 
 
-def _timed(fn, *args, repeats: int = 2):
+def _timed(fn, *args, repeats: int = 1):
     t0 = time.perf_counter()
     compiled = fn.lower(*args).compile()
     compile_s = time.perf_counter() - t0
@@ -133,6 +133,7 @@ def run(
             "memory_per_rollout_bytes": (mem // B) if mem else None,
         }
         rows.append(row)
+        print(markdown([row]).splitlines()[-1], flush=True)
         if stop_when_flat and e2e < 1.1 * best:
             break
         best = max(best, e2e)
@@ -169,13 +170,15 @@ def markdown(rows: list[dict]) -> str:
     return head + "\n".join(lines) + "\n"
 
 
-def main(quick: bool, json_path: str | None, batches: list[int] | None = None) -> int:
+def main(
+    quick: bool, json_path: str | None, batches: list[int] | None = None, ticks: int | None = None
+) -> int:
     if batches is None:
         if quick:
             batches = [4, 8]
         else:
             batches = [256 * 2**i for i in range(8)]
-    ticks = 300 if quick else 2000
+    ticks = ticks or (300 if quick else 2000)
     rows = run(batches, ticks=ticks, physics_steps=ticks * 2, quick=quick)
     print(f"device: {rows[0]['device']}; horizon {ticks} control ticks ({ticks * 2} physics steps)")
     print(markdown(rows))

@@ -283,7 +283,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         return _fail("--batch sizes must be positive integers.")
     from mjx_landing import bench
 
-    return bench.main(args.quick, args.json, args.batch)
+    return bench.main(args.quick, args.json, args.batch, args.ticks)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -351,6 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_b.add_argument("--quick", action="store_true", help="a short run for the CPU")
     p_b.add_argument("--json", default=None, help="write the rows as JSON here")
     p_b.add_argument("--batch", type=int, nargs="+", default=None, help="batch sizes")
+    p_b.add_argument("--ticks", type=int, default=None, help="control ticks per timed run")
     p_b.set_defaults(func=_cmd_bench)
 
     p_rep = sub.add_parser("report", help="rebuild table2.md/csv/png from a sweep's results")

@@ -163,6 +163,7 @@ class CtrlState(NamedTuple):
     swing_start: jax.Array  # (2, 3) m sole position measured at the last lift-off
     swing_start_pitch: jax.Array  # (2,) rad
     hac: hac_lib.HACState
+    tau: jax.Array  # (nu,) N m, last torque (held if a QP fails)
     warm: qp_lib.Solution  # previous tick's QP solution
 
 
@@ -277,6 +278,7 @@ def initial_ctrl_state(rs: RobotState) -> CtrlState:
         swing_start=rs.sole_pos,
         swing_start_pitch=jnp.zeros((N_FEET,), dtype),
         hac=hac_lib.init_state(dtype),
+        tau=jnp.zeros((rs.qvel.shape[0] - 6,), dtype),
         warm=None,
     )
 

@@ -161,6 +161,7 @@ class ChunkRunner:
                     "com_error_rms_m": s["com_tracking_rms_m"],
                     "zmp_error_rms_m": s["zmp_tracking_rms_m"],
                     "slip_max_m": s["slip_max_m"],
+                    "qp_failures": s["qp_failures"],
                     "severity": float(samples.max_height[i]),
                     "max_height_m": float(samples.max_height[i]),
                     "max_tilt_deg": float(np.rad2deg(samples.max_tilt[i])),

@@ -59,22 +59,24 @@ def simulate_mujoco(
 
     vp = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), vp)
 
-    def finish(met, rs, row, st, refs, tau, primal, dual):
+    def finish(met, rs, row, st, refs, tau, primal, dual, qp_ok=True):
         # The NaN check looks at the state the controller just saw; MuJoCo C itself
         # warns and resets on divergence, which the verdict also catches (fell/tilt).
         code = mon.failure_code(rs, mon.finite(rs.qpos, rs.qvel))
-        met, ok, sample = mon.update(met, rs, row, code, refs, tau, primal, dual)
+        met, ok, sample = mon.update(
+            met, rs, row, code, refs, tau, primal, dual, jnp.asarray(qp_ok)
+        )
         return met, ok, sample
 
     # One jitted call per tick keeps dispatch overhead to one round trip.
     @jax.jit
     def tick_fn(rs, row, st, met):
         refs, st = ctl.walk_refs(w.sp, row, rs, st, vp)
-        out = wbc.control(w.wcfg, w.idx, rs, refs, warm_start=st.warm)
-        st = st._replace(warm=out.solution)
+        out = wbc.control(w.wcfg, w.idx, rs, refs, warm_start=st.warm, fallback_tau=st.tau)
+        st = st._replace(warm=out.solution, tau=out.tau)
         sol = out.solution
         met, ok, sample = finish(
-            met, rs, row, st, refs, out.tau, sol.primal_residual, sol.dual_residual
+            met, rs, row, st, refs, out.tau, sol.primal_residual, sol.dual_residual, out.ok
         )
         return out.tau, st, met, ok, sample
 

@@ -159,6 +159,7 @@ class RobotState(NamedTuple):
     ft_pos: jax.Array  # (2, 3) sensor site positions
     ft_rot: jax.Array  # (2, 3, 3) sensor site frames
     floor_contact: jax.Array  # () bool, a non-foot geom touches the ground
+    corner_contact: jax.Array  # (2, 4) bool, the contact sphere touches the ground (1 mm)
 
 
 def _point_jac(m: mjx.Model, d: mjx.Data, point: jax.Array, body: int):
@@ -180,6 +181,17 @@ def _non_foot_contact_mjx(idx: RobotIndex, d: mjx.Data) -> jax.Array:
     hit1 = (g1[:, None] == body[None, :]).any(axis=1)
     hit2 = (g2[:, None] == body[None, :]).any(axis=1)
     return ((hit1 | hit2) & (c.dist < 0)).any()
+
+
+CORNER_CONTACT_DIST = 1e-3  # m, a sole corner within this of the ground counts as touching
+
+
+def _corner_contact_mjx(idx: RobotIndex, d: mjx.Data) -> jax.Array:
+    c = d.contact
+    g = jnp.asarray(idx.corner_geom).reshape(-1)
+    near = c.dist < CORNER_CONTACT_DIST
+    hit = ((c.geom1[None, :] == g[:, None]) | (c.geom2[None, :] == g[:, None])) & near[None]
+    return hit.any(axis=1).reshape(idx.corner_geom.shape)
 
 
 def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex) -> RobotState:
@@ -249,6 +261,7 @@ def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex) -> RobotState:
         ft_pos=d.site_xpos[jnp.array(idx.ft_site)],
         ft_rot=d.site_xmat[jnp.array(idx.ft_site)].reshape(N_FEET, 3, 3),
         floor_contact=_non_foot_contact_mjx(idx, d),
+        corner_contact=_corner_contact_mjx(idx, d),
     )
 
 
@@ -291,10 +304,15 @@ def measure_mujoco(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> Robo
         tjd.append(jac_dot_pair(d.xpos[b], b)[1] @ d.qvel)
     trunk_jac = np.stack(tj)
     sd = d.sensordata
-    body_geoms = set(idx.body_geoms.tolist())
-    floor_contact = any(
-        (c.geom1 in body_geoms or c.geom2 in body_geoms) and c.dist < 0 for c in d.contact[: d.ncon]
-    )
+    con = d.contact
+    n = d.ncon
+    g1, g2, dist = con.geom1[:n], con.geom2[:n], con.dist[:n]
+    body = np.isin(g1, idx.body_geoms) | np.isin(g2, idx.body_geoms)
+    floor_contact = bool(np.any(body & (dist < 0)))
+    cg = idx.corner_geom.reshape(-1)
+    hit = (g1[None, :] == cg[:, None]) | (g2[None, :] == cg[:, None])
+    corner_contact = (hit & (dist < CORNER_CONTACT_DIST)[None]).any(axis=1)
+    corner_contact = corner_contact.reshape(idx.corner_geom.shape)
     return RobotState(
         time=np.float64(d.time),
         qpos=d.qpos.copy(),
@@ -320,4 +338,5 @@ def measure_mujoco(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> Robo
         ft_pos=d.site_xpos[list(idx.ft_site)].copy(),
         ft_rot=d.site_xmat[list(idx.ft_site)].reshape(N_FEET, 3, 3).copy(),
         floor_contact=np.bool_(floor_contact),
+        corner_contact=corner_contact,
     )

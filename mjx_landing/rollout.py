@@ -91,6 +91,7 @@ class Metrics(NamedTuple):
     foot_z_err: jax.Array  # (S,) m max |z_d* - z| of the landing foot in its impact window
     foot_zvel_err: jax.Array  # (S,) m/s max |z_d*' - z'| likewise (x_d* as HAC modifies it)
     final_com_speed: jax.Array  # () m/s
+    qp_failures: jax.Array  # () ticks whose QP returned non-finite values (torque held)
 
 
 class Log(NamedTuple):
@@ -157,6 +158,7 @@ def init_metrics(n_swings: int, dtype) -> Metrics:
         foot_z_err=jnp.zeros((n_swings,), dtype),
         foot_zvel_err=jnp.zeros((n_swings,), dtype),
         final_com_speed=z,
+        qp_failures=z,
     )
 
 
@@ -211,7 +213,7 @@ class Monitor:
         ok = jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel))
         return ok & (jnp.max(jnp.abs(qvel)) < self.rcfg.max_qvel)
 
-    def update(self, met: Metrics, rs, row: ctl.Schedule, code, refs, tau, primal, dual):
+    def update(self, met: Metrics, rs, row: ctl.Schedule, code, refs, tau, primal, dual, qp_ok):
         """(metrics, ok, log sample) after one tick; ok = alive and not failing now."""
         rcfg = self.rcfg
         dtype = rs.com.dtype
@@ -226,8 +228,9 @@ class Monitor:
         zw = aw * contact.any().astype(dtype)
         com_e = row.com_pos[:2] - rs.com[:2]
         zmp_e = row.zmp - zmp
+        # Support polygon: the sole corners that really touch the ground.
         pts = rs.corner_pos[..., :2].reshape(-1, 2)
-        out_d = _support_distance(pts, jnp.repeat(contact, rs.corner_pos.shape[1]), zmp)
+        out_d = _support_distance(pts, rs.corner_contact.reshape(-1), zmp)
         # Landing bookkeeping per swing slot.
         foot_of = lambda s: self.swing_foot_id[jnp.maximum(s, 0)]  # noqa: E731
         land = jnp.where(ok, row.land_slot, -1)
@@ -262,6 +265,7 @@ class Monitor:
                 met.foot_zvel_err, imp, jnp.maximum(met.foot_zvel_err[i_imp], zv_err)
             ),
             final_com_speed=jnp.where(ok, jnp.linalg.norm(rs.com_vel), met.final_com_speed),
+            qp_failures=met.qp_failures + aw * (~qp_ok).astype(dtype),
         )
         sample = Log(
             time=rs.time,
@@ -292,15 +296,15 @@ def make_tick(m: mjx.Model, w: Walker):  # noqa: D103
         d1 = pre_control(m, d)
         rs = measure_mjx(m, d1, w.idx)
         refs, st = ctl.walk_refs(w.sp, row, rs, st, vp)
-        out = wbc.control(w.wcfg, w.idx, rs, refs, warm_start=st.warm)
+        out = wbc.control(w.wcfg, w.idx, rs, refs, warm_start=st.warm, fallback_tau=st.tau)
         d2 = post_control(m, d1.replace(ctrl=out.tau.astype(d.qpos.dtype)))
         for _ in range(w.rcfg.physics_per_control - 1):
             d2 = mjx.step(m, d2)
-        st = st._replace(warm=out.solution)
+        st = st._replace(warm=out.solution, tau=out.tau)
         code = mon.failure_code(rs, mon.finite(d2.qpos, d2.qvel))
         sol = out.solution
         met, ok, sample = mon.update(
-            met, rs, row, code, refs, out.tau, sol.primal_residual, sol.dual_residual
+            met, rs, row, code, refs, out.tau, sol.primal_residual, sol.dual_residual, out.ok
         )
         # Freeze a failed rollout in its last valid state: nothing it does afterwards
         # can reach the metrics or, through NaN, anything else.
@@ -426,4 +430,5 @@ def summarize(met, plan, rcfg: RolloutConfig) -> dict:
         "foot_z_error_m": float(met.foot_z_err[:n].max()) if n else 0.0,
         "foot_z_vel_error_mps": float(met.foot_zvel_err[:n].max()) if n else 0.0,
         "final_com_speed_mps": float(met.final_com_speed),
+        "qp_failures": int(met.qp_failures),
     }

@@ -97,7 +97,8 @@ class QPOutput(NamedTuple):
     tau: jax.Array  # (nu,) N m, clipped to the actuator limits
     qdd: jax.Array  # (nv,) planned accelerations
     contact_force: jax.Array  # (2, 4, 3) N, planned forces at the contact points
-    solution: qp_lib.Solution  # for the next tick's warm start
+    solution: qp_lib.Solution  # for the next tick's warm start (finite)
+    ok: jax.Array  # () bool, the QP returned a finite solution
 
 
 def _skew(v: jax.Array) -> jax.Array:
@@ -244,9 +245,20 @@ def control(
     rs: RobotState,
     ref: TaskRefs,
     warm_start: qp_lib.Solution | None = None,
+    fallback_tau: jax.Array | None = None,
 ) -> QPOutput:
-    """One control tick: build (2), solve it with the unrolled solver, torque by (3)."""
+    """One control tick: build (2), solve it with the unrolled solver, torque by (3).
+
+    The QP can be infeasible when the robot is already falling (torque limits against
+    the floating-base and stance rows); the solver then returns non-finite values. The
+    tick then holds `fallback_tau` (the previous torque) and warm-starts the next tick
+    from a zeroed solution, so one bad tick neither poisons the state nor the solver.
+    """
     problem = build_qp(cfg, idx, rs, ref)
     sol = qp_lib.solve(problem, iterations=cfg.qp_iterations, warm_start=warm_start)
+    ok = jnp.all(jnp.isfinite(sol.x))
+    sol = jax.tree_util.tree_map(lambda a: jnp.where(ok, a, jnp.zeros_like(a)), sol)
     tau, qdd, f = torques(idx, cfg, rs, sol.x)
-    return QPOutput(tau=tau, qdd=qdd, contact_force=f, solution=sol)
+    if fallback_tau is not None:
+        tau = jnp.where(ok, tau, fallback_tau.astype(tau.dtype))
+    return QPOutput(tau=tau, qdd=qdd, contact_force=f, solution=sol, ok=ok)
