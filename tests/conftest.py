@@ -1,1 +1,3 @@
-"""Shared fixtures. Compiled functions live in session fixtures so each compiles once."""
+"""Shared test settings. Compiled functions live in module/session fixtures."""
+
+import mjx_landing  # noqa: F401  (sets PJRT_NPROC before any test imports jax)
