@@ -139,6 +139,8 @@ def make_schedule(plan: gait_lib.GaitPlan, impact_window=(0.2, 0.3), slip_delay=
         slip0[min(T - 1, td + int(round(slip_delay / dt)))] = s
         later = [q for q in range(s + 1, plan.n_swings) if plan.swing_foot_id[q] == k]
         end = int(round(plan.swing_start_time[later[0]] / dt)) - 1 if later else T - 1
+        while slip1[end] >= 0:  # the last two swings both end with the plan: one tick apart
+            end -= 1
         slip1[end] = s
     return Schedule(
         com_pos=plan.com_pos,
@@ -294,18 +296,28 @@ def foot_wrench_world(rs: RobotState, sign: float = 1.0):
     return f, t
 
 
-def zmp_from_wrenches(f: jax.Array, t: jax.Array, p: jax.Array, z0, fz_min: float = 10.0):
+def zmp_from_wrenches(
+    f: jax.Array, t: jax.Array, p: jax.Array, z0, fz_min: float = 10.0, foot=None
+):
     """ZMP (2,) on the plane z = z0 from per-foot forces f, moments t about points p.
 
     Moment balance about the ZMP (eq. 5 without the inertial side): the horizontal
     moment of all contact wrenches vanishes there. Feet carrying less than fz_min N are
-    ignored; with no load at all the result is the mean of p.
+    ignored; with no load at all the result is the mean of p. `foot` = (mass, com (2, 3)):
+    the ankle sensor does not see the foot's own weight, which the ground also carries
+    at the foot's centre of mass; leaving it out biases the ZMP away from the foot centre
+    by up to m g d / F (about 4 mm here at a heel edge).
     """
     load = (f[:, 2] > fz_min).astype(f.dtype)
-    fz = (f[:, 2] * load).sum()
     h = p[:, 2] - z0
     num_x = ((-t[:, 1] - h * f[:, 0] + p[:, 0] * f[:, 2]) * load).sum()
     num_y = ((t[:, 0] - h * f[:, 1] + p[:, 1] * f[:, 2]) * load).sum()
+    fz = (f[:, 2] * load).sum()
+    if foot is not None:
+        w = foot[0] * 9.81 * load
+        num_x = num_x + (w * foot[1][:, 0]).sum()
+        num_y = num_y + (w * foot[1][:, 1]).sum()
+        fz = fz + w.sum()
     ok = fz > fz_min
     safe = jnp.where(ok, fz, 1.0)
     mean = p[:, :2].mean(axis=0)

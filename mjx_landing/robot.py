@@ -36,6 +36,7 @@ class RobotIndex:
     nv: int
     nu: int
     mass: float  # kg, total
+    foot_mass: float  # kg, one foot body (what the ankle sensor does not see)
     foot_body: tuple[int, int]  # body ids of the left/right foot
     sole_site: tuple[int, int]  # site ids at the sole centres
     ft_site: tuple[int, int]  # site ids of the force/torque sensors
@@ -100,6 +101,7 @@ class RobotIndex:
             nv=m.nv,
             nu=m.nu,
             mass=float(m.body_mass.sum()),
+            foot_mass=float(m.body_mass[body(f"{sides[0]}_foot")]),
             foot_body=tuple(body(f"{s}_foot") for s in sides),
             sole_site=tuple(site(f"{s}_sole") for s in sides),
             ft_site=tuple(site(f"{s}_ft") for s in sides),
@@ -159,7 +161,8 @@ class RobotState(NamedTuple):
     ft_pos: jax.Array  # (2, 3) sensor site positions
     ft_rot: jax.Array  # (2, 3, 3) sensor site frames
     floor_contact: jax.Array  # () bool, a non-foot geom touches the ground
-    corner_contact: jax.Array  # (2, 4) bool, the contact sphere touches the ground (1 mm)
+    corner_contact: jax.Array  # (2, 4) bool, the contact sphere penetrates the ground
+    foot_com: jax.Array  # (2, 3) m, centre of mass of each foot body (below the sensor)
 
 
 def _point_jac(m: mjx.Model, d: mjx.Data, point: jax.Array, body: int):
@@ -183,7 +186,10 @@ def _non_foot_contact_mjx(idx: RobotIndex, d: mjx.Data) -> jax.Array:
     return ((hit1 | hit2) & (c.dist < 0)).any()
 
 
-CORNER_CONTACT_DIST = 1e-3  # m, a sole corner within this of the ground counts as touching
+# m: a sole corner touches when it penetrates the ground. MuJoCo C lists only contacts
+# inside the (zero) margin while MJX lists every candidate pair, so any positive
+# threshold would make the two paths disagree.
+CORNER_CONTACT_DIST = 0.0
 
 
 def _corner_contact_mjx(idx: RobotIndex, d: mjx.Data) -> jax.Array:
@@ -262,6 +268,7 @@ def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex) -> RobotState:
         ft_rot=d.site_xmat[jnp.array(idx.ft_site)].reshape(N_FEET, 3, 3),
         floor_contact=_non_foot_contact_mjx(idx, d),
         corner_contact=_corner_contact_mjx(idx, d),
+        foot_com=d.xipos[jnp.array(idx.foot_body)],
     )
 
 
@@ -339,4 +346,5 @@ def measure_mujoco(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> Robo
         ft_rot=d.site_xmat[list(idx.ft_site)].reshape(N_FEET, 3, 3).copy(),
         floor_contact=np.bool_(floor_contact),
         corner_contact=corner_contact,
+        foot_com=d.xipos[list(idx.foot_body)].copy(),
     )

@@ -67,7 +67,7 @@ def test_split_step_equals_mjx_step_and_measure_matches_mujoco(m_c, idx):
     mujoco.mj_forward(m_c, d_c)
     rc = measure_mujoco(m_c, d_c, idx)
     for name in rs._fields:
-        if name in ("time", "floor_contact", "ft_force", "ft_torque"):
+        if name in ("time", "ft_force", "ft_torque"):
             continue
         a, b = np.asarray(getattr(rs, name), np.float64), np.asarray(getattr(rc, name))
         scale = max(1.0, float(np.abs(b).max()))
@@ -122,14 +122,14 @@ def short_walk():
     rng = np.random.default_rng(7)
     q = np.repeat(s.idx.q_home[None], 4, axis=0)
     q[:, 7:] += rng.normal(0, 0.01, (4, s.m_c.nq - 7))  # small joint perturbations
-    batch = jax.jit(jax.vmap(sim, in_axes=(None, 0, None)))
+    batch = jax.jit(jax.vmap(sim, in_axes=(None, 0, None, None)))
     single = jax.jit(sim)
     return s, w, sched, q, batch, single
 
 
 def test_short_batched_walk_walks(short_walk):
     s, w, sched, q, batch, _ = short_walk
-    met, log, _ = batch(w.m, s.initial_batch(q), sched)
+    met, log, _ = batch(w.m, s.initial_batch(q), sched, s.variant)
     for i in range(q.shape[0]):
         mi = jax.tree_util.tree_map(lambda a, i=i: np.asarray(a[i]), met)
         summary = rollout.summarize(mi, s.plan, s.rcfg)
@@ -143,11 +143,11 @@ def test_short_batched_walk_walks(short_walk):
 
 def test_batch_equals_loop_of_single_rollouts(short_walk):
     s, w, sched, q, batch, single = short_walk
-    _, log_b, _ = batch(w.m, s.initial_batch(q), sched)
+    _, log_b, _ = batch(w.m, s.initial_batch(q), sched, s.variant)
     d0 = s.initial_batch(q)
     for i in range(q.shape[0]):
         d_i = jax.tree_util.tree_map(lambda a, i=i: a[i], d0)
-        _, log_i, _ = single(w.m, d_i, sched)
+        _, log_i, _ = single(w.m, d_i, sched, s.variant)
         np.testing.assert_allclose(
             np.asarray(log_b.qpos[i]), np.asarray(log_i.qpos), atol=BATCH_ATOL_QPOS
         )
@@ -160,7 +160,7 @@ def test_diverged_rollout_does_not_poison_the_batch(short_walk):
     qvel = np.zeros((q.shape[0], s.m_c.nv), np.float32)
     qvel[1, 6:] = 1e4  # absurd joint speeds: diverges at once
     d0 = d0.replace(qvel=jnp.asarray(qvel))
-    met, log, _ = batch(w.m, d0, sched)
+    met, log, _ = batch(w.m, d0, sched, s.variant)
     fails = np.asarray(met.failure)
     assert fails[1] != 0 and np.all(fails[[0, 2, 3]] == 0)
     assert np.all(np.isfinite(np.asarray(log.qpos)))

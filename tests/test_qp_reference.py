@@ -1,0 +1,102 @@
+"""The unrolled QP solver against qpsolvers (float64 proxqp), on controller-shaped QPs.
+
+Tolerances (one place):
+- F32_REL: the issue's 1e-3 relative error in float32 at the default iteration count.
+- F64_REL: 1e-6 in float64 at qp.FLOAT64_ITERATIONS.
+- BATCH_RTOL: vmap vs a loop runs the same float32 algorithm, but XLA's batched and
+  unbatched Cholesky/matmul kernels sum in different orders; amplified by the KKT
+  conditioning that is ~1e-5 relative (measured 1.1e-5), so 1e-4 with a 1e-5 floor.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from qp_problems import reference_solution, relative_error, wbc_like_problem
+
+from mjx_landing import qp
+
+F32_REL = 1e-3
+F64_REL = 1e-6
+BATCH_RTOL = 1e-4
+
+_solve32 = jax.jit(lambda p: qp.solve(p))
+
+
+def _as(p, dtype):
+    return qp.QP(*(jnp.asarray(v, dtype) for v in p))
+
+
+@pytest.mark.parametrize("seed, n_stance", [(0, 1), (1, 2), (2, 1), (3, 2)])
+def test_float32_default_iterations_match_qpsolvers(seed, n_stance):
+    p = wbc_like_problem(np.random.default_rng(seed), n_stance=n_stance)
+    ref = reference_solution(p)
+    sol = _solve32(_as(p, jnp.float32))
+    assert relative_error(sol.x, ref.x) <= F32_REL
+
+
+def test_float64_reaches_1e6():
+    with jax.enable_x64(True):
+        solve64 = jax.jit(lambda p: qp.solve(p, iterations=qp.FLOAT64_ITERATIONS))
+        for seed in (10, 11):
+            p = wbc_like_problem(np.random.default_rng(seed), n_stance=2)
+            ref = reference_solution(p)
+            sol = solve64(_as(p, jnp.float64))
+            assert relative_error(sol.x, ref.x) <= F64_REL
+
+
+def test_vmap_equals_loop_and_no_nan_for_any_iteration_count():
+    ps = [wbc_like_problem(np.random.default_rng(20 + i), n_stance=2) for i in range(4)]
+    batch = jax.tree_util.tree_map(lambda *a: jnp.asarray(np.stack(a), jnp.float32), *ps)
+    xb = jax.jit(jax.vmap(lambda p: qp.solve(p).x))(batch)
+    for i, p in enumerate(ps):
+        np.testing.assert_allclose(
+            np.asarray(xb[i]),
+            np.asarray(_solve32(_as(p, jnp.float32)).x),
+            rtol=BATCH_RTOL,
+            atol=1e-5,
+        )
+    p = _as(ps[0], jnp.float32)
+    for it in (0, 1, 2):
+        sol = qp.solve(p, iterations=it)
+        assert all(np.all(np.isfinite(np.asarray(a))) for a in sol)
+
+
+def test_warm_start_from_the_solution_stays_there():
+    p = _as(wbc_like_problem(np.random.default_rng(30), n_stance=2), jnp.float32)
+    sol = _solve32(p)
+    again = qp.solve(p, iterations=qp.WARM_START_ITERATIONS, warm_start=sol)
+    assert relative_error(again.x, np.asarray(sol.x)) <= F32_REL
+
+
+def test_shape_mismatch_names_the_field():
+    p = _as(wbc_like_problem(np.random.default_rng(40)), jnp.float32)
+    with pytest.raises(ValueError, match="b"):
+        qp.solve(p._replace(b=p.b[:-1]))
+
+
+def test_gradient_matches_finite_differences_float64():
+    """d(w . x*)/dq and /db by reverse mode through the unrolled iterations."""
+    with jax.enable_x64(True):
+        rng = np.random.default_rng(50)
+        p = _as(wbc_like_problem(rng, n_stance=2), jnp.float64)
+        w = jnp.asarray(rng.normal(size=p.q.shape))
+        it = qp.FLOAT64_ITERATIONS + 10
+
+        def f(q, b):
+            return w @ qp.solve(p._replace(q=q, b=b), iterations=it).x
+
+        gq, gb = jax.jit(jax.grad(f, argnums=(0, 1)))(p.q, p.b)
+        fj = jax.jit(f)
+        for g, which in ((gq, 0), (gb, 1)):
+            base = (p.q, p.b)[which]
+            for i in rng.choice(base.shape[0], 3, replace=False):
+                e = jnp.zeros_like(base).at[i].set(1e-6)
+                args_p = [p.q, p.b]
+                args_m = [p.q, p.b]
+                args_p[which] = base + e
+                args_m[which] = base - e
+                fd = (fj(*args_p) - fj(*args_m)) / 2e-6
+                assert abs(float(g[i]) - float(fd)) <= 1e-4 * max(1.0, abs(float(fd)))
