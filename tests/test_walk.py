@@ -84,8 +84,11 @@ def test_schedule_consistent():
     sw = sch.swing_foot
     assert np.all(~plan.stance[sw == 0, 0]) and np.all(~plan.stance[sw == 1, 1])
     assert np.all(sw[plan.stance.all(axis=1)] == -1)
-    # HS rolls after each touchdown; FF never does.
-    assert (sch.roll_phase < 1).any() and np.all(WalkSetup.create("FF", 3).schedule.roll_phase == 1)
+    # The schedule carries the heel roll after each touchdown; a flat-foot variant
+    # ignores it (one compiled program serves both styles).
+    assert (sch.roll_phase < 1).any()
+    assert float(WalkSetup.create("FF", 3).variant.heel_strike) == 0.0
+    assert float(s.variant.heel_strike) == 1.0
 
 
 def test_bad_walk_arguments():
