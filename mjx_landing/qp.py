@@ -86,7 +86,7 @@ __all__ = [
     "solve",
 ]
 
-DEFAULT_ITERATIONS = 14
+DEFAULT_ITERATIONS = 15
 """Default iteration count: cold start, float32, relative error <= 1e-3 on the family."""
 
 FLOAT64_ITERATIONS = 20
@@ -97,7 +97,6 @@ WARM_START_ITERATIONS = 8
 
 # Bounds at or beyond this magnitude count as "no bound" (as +-inf).
 _BIG = 1e20
-INIT_K = 0.5
 
 
 class QP(NamedTuple):
@@ -173,11 +172,14 @@ class Settings(NamedTuple):
     reg_dual: tuple = (1e-6, 1e-12)
     """Relative (+ absolute, same value) regularization of the equality Schur complement:
     keeps redundant equality rows (duplicates, zero rows) solvable."""
-    mu_floor: tuple = (1e-12, 1e-20)
-    """Barrier parameter floor, relative to its value at the start point."""
-    weight_max: float = 1e15
-    """Cap on the barrier weights z/s (finite, safely below float32's max)."""
-    warm_margin: float = 1e-2
+    mu_floor: tuple = (1e-12, 1e-16)
+    """Barrier parameter floor, relative to its value at the start point: low enough not
+    to bias x at the accuracy each dtype reaches, high enough that z/s stays moderate, so
+    that the unrolled derivative stays converged for any iteration count."""
+    weight_max: tuple = (1e24, 1e40)
+    """Cap on the barrier weights z/s: overflow insurance only (never active on the
+    family; a capped weight would make the unrolled derivative inexact)."""
+    warm_margin: float = 1e-3
     """Warm start: s and z are lifted to at least this (times the scale of the row)."""
     aug: float = 1.0
     """Augmented-Lagrangian weight rho A'A in K, relative to mean(diag P)/mean(diag A'A)."""
@@ -259,7 +261,8 @@ class _Data(NamedTuple):
     act: jax.Array  # (m_in + 2n,) bool: the row exists (finite bound, variable not fixed)
     free: jax.Array  # (n,) bool: not fixed by lb == ub
     x_fixed: jax.Array  # (n,) value of fixed variables (0 elsewhere)
-    Af: jax.Array  # (m_eq, n) A with the columns of fixed variables zeroed
+    Cf: jax.Array  # (m_eq + m_in, n) [A; G], columns of fixed variables and absent G
+    # rows zeroed
     rho: jax.Array  # () augmented-Lagrangian weight, see `_factor`
     PA: jax.Array  # (n, n) P + rho Af'Af
 
@@ -272,9 +275,9 @@ class _State(NamedTuple):
 
 
 class _Factor(NamedTuple):
-    Li: jax.Array  # (n, n) inverse Cholesky factor of K (regularized H; fixed: identity)
-    V: jax.Array  # (n, m_eq) Li A_free'
-    Lsi: jax.Array  # (m_eq, m_eq) inverse Cholesky factor of V'V (regularized)
+    Li: jax.Array  # (n, n) inverse Cholesky factor of K (see `_factor`)
+    V: jax.Array  # (n, m_eq + m_in) Li [A; G]' (columns of fixed variables zeroed)
+    Lsi: jax.Array  # (m_eq + m_in, m_eq + m_in) inverse Cholesky factor of the Schur matrix
 
 
 def _gmul(d: _Data, x):
@@ -288,24 +291,56 @@ def _gtmul(d: _Data, w):
     return d.G.T @ w[:m_in] - w[m_in : m_in + n] + w[m_in + n :]
 
 
-def _tri_inv(L):
-    """Inverse of a lower-triangular matrix by recursive 2x2 blocking: matmuls only.
+def _boxtmul(d: _Data, w):
+    """[0; -I; I]' w: the bound rows' part of `_gtmul`."""
+    m_in, n = d.G.shape
+    return w[m_in + n :] - w[m_in : m_in + n]
 
-    [[L11, 0], [L21, L22]]^-1 = [[L11^-1, 0], [-L22^-1 L21 L11^-1, L22^-1]]. Batched
-    triangular solves with a matrix right-hand side are slow on XLA:CPU (and serial on
-    GPUs), while this is a handful of small matmuls, and it turns every solve into matvecs.
+
+def _tri_inv_rec(L):
+    """Inverse of lower-triangular L (..., k, k) by recursive 2x2 blocking (small k).
+
+    [[L11, 0], [L21, L22]]^-1 = [[L11^-1, 0], [-L22^-1 L21 L11^-1, L22^-1]].
+    """
+    k = L.shape[-1]
+    if k == 1:
+        return 1.0 / L
+    h = k // 2
+    A = _tri_inv_rec(L[..., :h, :h])
+    C = _tri_inv_rec(L[..., h:, h:])
+    B = -(C @ (L[..., h:, :h] @ A))
+    top = jnp.concatenate([A, jnp.zeros(A.shape[:-1] + (k - h,), L.dtype)], -1)
+    return jnp.concatenate([top, jnp.concatenate([B, C], -1)], -2)
+
+
+_TRI_BLOCK = 8
+
+
+def _tri_inv(L):
+    """Inverse of a lower-triangular (n, n) matrix with matmuls only.
+
+    Blocked forward substitution: all diagonal 8x8 blocks are inverted at once
+    (`_tri_inv_rec`, batched), then block row i of the inverse is
+    D_i^-1 (E_i - L_(i,<i) X_(<i)). Batched triangular solves with a matrix right-hand
+    side are slow on XLA:CPU (and serial on GPUs); this is a few small matmuls, keeps the
+    compiled graph small, and turns every later solve into matvecs.
     """
     n = L.shape[-1]
     if n == 0:
         return L
-    if n == 1:
-        return 1.0 / L
-    k = n // 2
-    A = _tri_inv(L[:k, :k])
-    C = _tri_inv(L[k:, k:])
-    B = -(C @ (L[k:, :k] @ A))
-    top = jnp.concatenate([A, jnp.zeros((k, n - k), L.dtype)], 1)
-    return jnp.concatenate([top, jnp.concatenate([B, C], 1)], 0)
+    b = min(_TRI_BLOCK, n)
+    nb = -(-n // b)
+    N = nb * b
+    Lp = jnp.pad(L, ((0, N - n), (0, N - n))) + jnp.diag(jnp.arange(N) >= n).astype(L.dtype)
+    diag = jnp.stack([Lp[i * b : (i + 1) * b, i * b : (i + 1) * b] for i in range(nb)])
+    Dinv = _tri_inv_rec(diag)
+    eye = jnp.eye(N, dtype=L.dtype)
+    X = Dinv[0] @ eye[:b]
+    for i in range(1, nb):
+        rows = slice(i * b, (i + 1) * b)
+        Xi = Dinv[i] @ (eye[rows] - Lp[rows, : i * b] @ X)
+        X = jnp.concatenate([X, Xi], 0)
+    return X[:n, :n]
 
 
 def _regularized(M, rel, absolute):
@@ -313,35 +348,50 @@ def _regularized(M, rel, absolute):
     return M + jnp.diag(rel * jnp.abs(jnp.diagonal(M)) + absolute)
 
 
-def _factor(d: _Data, w, reg, reg_dual) -> _Factor:
-    """Factor the reduced Newton matrix for row weights w = z / s (0 on absent rows).
+def _factor(d: _Data, st: _State, reg, reg_dual, weight_max) -> _Factor:
+    """Factor the Newton system at `st`.
 
-    K = P + rho A'A + G' diag(w) G + diag(w_bounds): the augmented-Lagrangian term rho A'A
-    (compensated in `_newton`'s right-hand side, so the step is unchanged) makes K
-    positive definite when P is only semidefinite in directions that the equalities pin.
+    Bound rows are eliminated into K = P + rho A'A + diag(z/s of the bound rows) (fixed
+    variables: identity rows/columns): diagonal weights, however large, are harmless to a
+    Cholesky factorization. Equality rows and G rows stay in a Schur complement
+    C K^-1 C' + diag(reg, s/z) with C = [A; G]: forming G' diag(z/s) G instead would
+    cancel catastrophically in float32 once a dense row is active (z/s ~ 1e9). The
+    augmented-Lagrangian term rho A'A (compensated in `_newton`, so the step is
+    unchanged) keeps K positive definite where P is only semidefinite but the equalities
+    pin the solution.
     """
     m_in, n = d.G.shape
-    H = d.PA + d.G.T @ (w[:m_in, None] * d.G)
-    H = H + jnp.diag(w[m_in : m_in + n] + w[m_in + n :])
-    f = d.free.astype(H.dtype)
-    # Fixed variables never move: their rows and columns of K become the identity.
+    m_eq = d.A.shape[0]
+    act = d.act
+    s_safe = jnp.where(act, st.s, 1.0)
+    w = jnp.minimum(jnp.where(act, st.z / s_safe, 0.0), weight_max)
+    f = d.free.astype(d.P.dtype)
+    H = d.PA + jnp.diag(w[m_in : m_in + n] + w[m_in + n :])
     K = f[:, None] * H * f[None, :] + jnp.diag(1 - f)
     absolute = reg * 1e-6 * jnp.mean(jnp.abs(jnp.diagonal(K)))
     Li = _tri_inv(jnp.linalg.cholesky(_regularized(K, reg, absolute)))
-    V = Li @ d.Af.T
-    Lsi = _tri_inv(jnp.linalg.cholesky(_regularized(V.T @ V, reg_dual, reg_dual)))
+    V = Li @ d.Cf.T
+    S = V.T @ V
+    # G rows: + s/z (inverse weight, >= 1/weight_max); absent rows: 1 (their C row is 0).
+    z_g = jnp.maximum(st.z[:m_in], 1 / weight_max)
+    inv_w = jnp.where(act[:m_in], st.s[:m_in] / z_g, 1.0)
+    extra = jnp.concatenate([jnp.zeros((m_eq,), S.dtype), inv_w])
+    S = S + jnp.diag(extra)
+    Lsi = _tri_inv(jnp.linalg.cholesky(_regularized(S, reg_dual, reg_dual)))
     return _Factor(Li, V, Lsi)
 
 
 def _newton(d: _Data, fac: _Factor, r1, r2):
-    """Solve [H A'; A 0] [dx; dy] = [r1; r2] (regularized) via the Schur complement on A.
+    """Solve [[K, C'], [C, -D]] [dx; u] = [r1; r2] via the Schur complement on C = [A; G].
 
-    With K = H + rho A'A the first row becomes K dx + A'dy = r1 + rho A'r2 (same solution).
+    K contains rho A'A, so the first row is K dx + C'u = r1 + rho A'r2[:m_eq] (the same
+    solution as with P alone, since A dx = r2[:m_eq]).
     """
-    t = fac.Li @ (r1 + d.rho * (d.Af.T @ r2))
-    dy = fac.Lsi.T @ (fac.Lsi @ (fac.V.T @ t - r2))
-    dx = fac.Li.T @ (t - fac.V @ dy)
-    return dx, dy
+    m_eq = d.A.shape[0]
+    t = fac.Li @ (r1 + d.rho * (d.Cf[:m_eq].T @ r2[:m_eq]))
+    u = fac.Lsi.T @ (fac.Lsi @ (fac.V.T @ t - r2))
+    dx = fac.Li.T @ (t - fac.V @ u)
+    return dx, u
 
 
 def _max_step(v, dv, act):
@@ -359,18 +409,28 @@ def _residuals(d: _Data, st: _State):
     return r_d, r_e, r_i
 
 
-def _direction(d: _Data, st: _State, fac: _Factor, w, r_d, r_e, r_i, r_c):
+def _direction(d: _Data, st: _State, fac: _Factor, r_d, r_e, r_i, r_c):
     """Newton direction for residuals r_d, r_e, r_i and complementarity target r_c.
 
-    Eliminates ds = -r_i - [G;-I;I] dx and dz = (r_c - z ds) / s, which leaves
-    (H) dx + A'dy = -r_d - [G;-I;I]'(r_c / s + w r_i) and A dx = -r_e.
+    Rows satisfy [G; -I; I] dx + ds = -r_i and z ds + s dz = r_c. Bound rows are
+    eliminated (ds = -r_i - (+-dx), dz = (r_c - z ds) / s); G rows keep dz as an unknown:
+    G dx - (s/z) dz = -r_i - r_c / z.
     """
+    m_in = d.G.shape[0]
+    m_eq = d.A.shape[0]
     f = d.free.astype(st.x.dtype)
-    s_safe = jnp.where(d.act, st.s, 1.0)
-    r1 = -f * (r_d + _gtmul(d, jnp.where(d.act, r_c / s_safe + w * r_i, 0.0)))
-    dx, dy = _newton(d, fac, r1, -r_e)
-    ds = jnp.where(d.act, -r_i - _gmul(d, dx), 0.0)
-    dz = jnp.where(d.act, (r_c - st.z * ds) / s_safe, 0.0)
+    act = d.act
+    s_safe = jnp.where(act, st.s, 1.0)
+    z_safe = jnp.where(act, st.z, 1.0)
+    w = jnp.where(act, st.z / s_safe, 0.0)
+    box = jnp.where(act, r_c / s_safe + w * r_i, 0.0).at[:m_in].set(0.0)
+    r1 = -f * (r_d + _boxtmul(d, box))
+    r3 = jnp.where(act[:m_in], -r_i[:m_in] - r_c[:m_in] / z_safe[:m_in], 0.0)
+    dx, u = _newton(d, fac, r1, jnp.concatenate([-r_e, r3]))
+    dy = u[:m_eq]
+    ds = jnp.where(act, -r_i - _gmul(d, dx), 0.0)
+    dz = jnp.where(act, (r_c - st.z * ds) / s_safe, 0.0)
+    dz = dz.at[:m_in].set(jnp.where(act[:m_in], u[m_eq:], 0.0))
     return dx, dy, dz, ds
 
 
@@ -378,19 +438,17 @@ def _step_length(st: _State, dirn, act):
     return jnp.minimum(_max_step(st.s, dirn[3], act), _max_step(st.z, dirn[2], act))
 
 
-def _ipm_step(d: _Data, st: _State, mu_min, s: Settings, reg, reg_dual) -> _State:
+def _ipm_step(d: _Data, st: _State, mu_min, s: Settings, reg, reg_dual, weight_max):
     """One Mehrotra predictor-corrector iteration with Gondzio correctors."""
     act = d.act
     n_act = jnp.maximum(jnp.sum(act), 1).astype(st.x.dtype)
-    s_safe = jnp.where(act, st.s, 1.0)
-    w = jnp.minimum(jnp.where(act, st.z / s_safe, 0.0), s.weight_max)
-    fac = _factor(d, w, reg, reg_dual)
+    fac = _factor(d, st, reg, reg_dual, weight_max)
     r_d, r_e, r_i = _residuals(d, st)
     sz = jnp.where(act, st.s * st.z, 0.0)
     mu = jnp.sum(sz) / n_act
 
     # Predictor (affine scaling) direction and Mehrotra's centring parameter.
-    aff = _direction(d, st, fac, w, r_d, r_e, r_i, -sz)
+    aff = _direction(d, st, fac, r_d, r_e, r_i, -sz)
     a = lax.stop_gradient(_step_length(st, aff, act))
     ds_a, dz_a = aff[3], aff[2]
     mu_aff = jnp.sum(jnp.where(act, (st.s + a * ds_a) * (st.z + a * dz_a), 0.0)) / n_act
@@ -400,7 +458,7 @@ def _ipm_step(d: _Data, st: _State, mu_min, s: Settings, reg, reg_dual) -> _Stat
 
     # Corrector: centring plus the second-order term, same factorization.
     r_c = jnp.where(act, -sz - ds_a * dz_a + target, 0.0)
-    dirn = _direction(d, st, fac, w, r_d, r_e, r_i, r_c)
+    dirn = _direction(d, st, fac, r_d, r_e, r_i, r_c)
     a = lax.stop_gradient(_step_length(st, dirn, act))
 
     # Gondzio's centrality correctors: move the complementarity products of a point
@@ -411,7 +469,7 @@ def _ipm_step(d: _Data, st: _State, mu_min, s: Settings, reg, reg_dual) -> _Stat
         v = (st.s + a_t * dirn[3]) * (st.z + a_t * dirn[2])
         vt = jnp.clip(v, 0.1 * target, 10.0 * target)
         corr = jnp.where(act, jnp.maximum(vt - v, -10.0 * target), 0.0)
-        extra = _direction(d, st, fac, w, *zeros, corr)
+        extra = _direction(d, st, fac, *zeros, corr)
         trial = tuple(u + e for u, e in zip(dirn, extra, strict=True))
         a_new = lax.stop_gradient(_step_length(st, trial, act))
         keep = a_new >= 1.01 * a
@@ -427,7 +485,7 @@ def _ipm_step(d: _Data, st: _State, mu_min, s: Settings, reg, reg_dual) -> _Stat
     return _State(st.x + a * dx, st.y + a * dy, z, s_new)
 
 
-def _mehrotra_shift(s, z, act, k=0.5):
+def _mehrotra_shift(s, z, act):
     """Mehrotra's starting-point heuristic (Nocedal & Wright, 16.6) on the act rows."""
     big = jnp.asarray(jnp.inf, s.dtype)
     ds = jnp.maximum(-1.5 * jnp.min(jnp.where(act, s, big), initial=big), 0.0)
@@ -436,43 +494,60 @@ def _mehrotra_shift(s, z, act, k=0.5):
     z = jnp.where(act, z + jnp.where(jnp.isfinite(dz), dz, 0.0), 0.0)
     sz = jnp.sum(s * z)
     tiny = jnp.finfo(s.dtype).tiny
-    s = s + jnp.where(act, k * sz / jnp.maximum(jnp.sum(z), tiny), 0.0)
-    z = z + jnp.where(act, k * sz / jnp.maximum(jnp.sum(s), tiny), 0.0)
+    s = s + jnp.where(act, 0.5 * sz / jnp.maximum(jnp.sum(z), tiny), 0.0)
+    z = z + jnp.where(act, 0.5 * sz / jnp.maximum(jnp.sum(s), tiny), 0.0)
     # Degenerate start (all slacks exactly 0, e.g. x = 0 on x >= 0 rows): use ones.
     s = jnp.where(act, jnp.where(s > 0, s, 1.0), 1.0)
     z = jnp.where(act, jnp.where(z > 0, z, 1.0), 0.0)
     return s, z
 
 
-def _cold_start(d: _Data, reg, reg_dual) -> _State:
-    """Least-squares KKT solution with unit weights, s = h - Gx, z = -s, then shifted."""
+def _cold_start(d: _Data, reg, reg_dual, weight_max) -> _State:
+    """Least-squares KKT point with unit weights: minimizes 1/2 x'Px + q'x +
+    1/2 |[G; -I; I] x - h|^2 (act rows) s.t. Ax = b; then s = h - Gx, z = -s, shifted
+    into the interior by Mehrotra's heuristic."""
     dtype = d.P.dtype
-    m = d.h.shape[0]
+    act = d.act
     x0 = jnp.where(d.free, 0.0, d.x_fixed)
-    st = _State(x0, jnp.zeros_like(d.b), jnp.zeros((m,), dtype), jnp.ones((m,), dtype))
-    w = d.act.astype(dtype)
-    fac = _factor(d, w, reg, reg_dual)
-    r_d, r_e, _ = _residuals(d, st)
-    r_i = jnp.where(d.act, _gmul(d, x0) - d.h, 0.0)
-    f = d.free.astype(dtype)
-    dx, y = _newton(d, fac, -f * (r_d + _gtmul(d, r_i)), -r_e)
+    ones = _State(x0, jnp.zeros_like(d.b), act.astype(dtype), jnp.ones(act.shape, dtype))
+    fac = _factor(d, ones, reg, reg_dual, weight_max)
+    r_d = d.free * (d.P @ x0 + d.q)
+    r_e = d.A @ x0 - d.b
+    r_i = jnp.where(act, _gmul(d, x0) - d.h, 0.0)
+    dx, y, _, _ = _direction(d, ones, fac, r_d, r_e, r_i, jnp.zeros_like(r_i))
     x = x0 + dx
-    slack = jnp.where(d.act, d.h - _gmul(d, x), 0.0)
-    s, z = _mehrotra_shift(slack, -slack, d.act, INIT_K)
+    slack = jnp.where(act, d.h - _gmul(d, x), 0.0)
+    s, z = _mehrotra_shift(slack, -slack, act)
     return _State(x, y, z, s)
 
 
 def _warm_state(d: _Data, ws: Solution, margin) -> _State:
-    m_in, n = d.G.shape
+    """Previous x and duals, slacks recomputed for this problem, then lifted inside.
+
+    The products s_i z_i are lifted to at least mu_ws by raising whichever of s_i, z_i
+    is (near) zero, with mu_ws = margin * (|r_dual| max|slack| + |r_primal| max|z|) from
+    the warm point's residuals on *this* problem: an exact solution is barely moved
+    (mu_ws ~ 0), a stale one is re-centred in proportion to how stale it is.
+    """
+    dtype = d.P.dtype
+    act = d.act
     x = jnp.where(d.free, ws.x, d.x_fixed)
     z = jnp.concatenate([ws.z_ineq, jnp.maximum(-ws.z_box, 0.0), jnp.maximum(ws.z_box, 0.0)])
-    slack = d.h - _gmul(d, x)
-    # Lift to the interior relative to the size of each quantity (scale-free).
-    s_scale = jnp.maximum(jnp.max(jnp.where(d.act, jnp.abs(slack), 0.0), initial=0.0), 1e-30)
-    z_scale = jnp.maximum(jnp.max(jnp.where(d.act, jnp.abs(z), 0.0), initial=0.0), 1e-30)
-    s = jnp.where(d.act, jnp.maximum(slack, margin * s_scale), 1.0)
-    z = jnp.where(d.act, jnp.maximum(z, margin * z_scale), 0.0)
-    return _State(x, ws.y_eq, z, s)
+    z = jnp.where(act, jnp.maximum(z, 0.0), 0.0)
+    slack = jnp.where(act, d.h - _gmul(d, x), 0.0)
+    f = d.free.astype(dtype)
+    r_dual = jnp.max(jnp.abs(f * (d.P @ x + d.q + d.A.T @ ws.y_eq + _gtmul(d, z))), initial=0.0)
+    r_prim = jnp.maximum(
+        jnp.max(jnp.abs(d.A @ x - d.b), initial=0.0), jnp.max(-slack, initial=0.0)
+    )
+    s_scale = jnp.max(jnp.abs(slack), initial=0.0)
+    z_scale = jnp.max(z, initial=0.0)
+    tiny = jnp.finfo(dtype).tiny ** 0.5
+    mu_ws = jnp.maximum(margin * (r_dual * s_scale + r_prim * z_scale), tiny)
+    root = jnp.sqrt(mu_ws)
+    s = jnp.maximum(slack, mu_ws / jnp.maximum(z, root))
+    z = jnp.maximum(z, mu_ws / jnp.maximum(s, root))
+    return _State(x, ws.y_eq, jnp.where(act, z, 0.0), jnp.where(act, s, 1.0))
 
 
 # ------------------------------------------------------------------------------ solve
@@ -517,6 +592,7 @@ def _solve(qp, iterations, warm_start, settings, trace):
         _check_warm_start(warm_start, n, m_eq, m_in)
     f64 = jnp.finfo(dtype).bits == 64
     reg, reg_dual, mu_floor = settings.reg[f64], settings.reg_dual[f64], settings.mu_floor[f64]
+    weight_max = settings.weight_max[f64]
 
     # Masks first, so that infinite bounds never meet arithmetic.
     has_lb_, has_ub_ = lb > -_BIG, ub < _BIG
@@ -532,7 +608,9 @@ def _solve(qp, iterations, warm_start, settings, trace):
     # rho A'A on the scale of P's diagonal (1 if either is 0); compensated exactly.
     p_scale = jnp.mean(jnp.abs(jnp.diagonal(P)))
     a_scale = jnp.mean(jnp.diagonal(AtA))
-    rho = jnp.where((p_scale > 0) & (a_scale > 0), p_scale / jnp.where(a_scale > 0, a_scale, 1.0), 1.0)
+    rho = jnp.where(
+        (p_scale > 0) & (a_scale > 0), p_scale / jnp.where(a_scale > 0, a_scale, 1.0), 1.0
+    )
     rho = lax.stop_gradient(settings.aug * rho)
     d = _Data(
         P=P,
@@ -544,13 +622,13 @@ def _solve(qp, iterations, warm_start, settings, trace):
         act=act,
         free=~fixed,
         x_fixed=jnp.where(fixed, lb0, 0.0),
-        Af=Af,
+        Cf=jnp.concatenate([Af, G * has_h[:, None] * (~fixed)[None, :]]),
         rho=rho,
         PA=P + rho * AtA,
     )
 
     if warm_start is None:
-        st = _cold_start(d, reg, reg_dual)
+        st = _cold_start(d, reg, reg_dual, weight_max)
     else:
         ws = jax.tree.map(lambda a: jnp.asarray(a, dtype), warm_start)
         st = _warm_state(d, ws, settings.warm_margin)
@@ -559,7 +637,7 @@ def _solve(qp, iterations, warm_start, settings, trace):
     mu_min = lax.stop_gradient(jnp.maximum(mu_min, jnp.finfo(dtype).tiny))
 
     def step(st, _):
-        st = _ipm_step(d, st, mu_min, settings, reg, reg_dual)
+        st = _ipm_step(d, st, mu_min, settings, reg, reg_dual, weight_max)
         return st, (st.x if trace else None)
 
     st, xs = lax.scan(step, st, None, length=iterations)
