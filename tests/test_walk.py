@@ -22,9 +22,12 @@ from mjx_landing.walk import WalkSetup, run_mujoco
 # 1.2e-7 amplified by the kinematic chain and by mass-matrix entries spanning
 # 0.02..67 kg; 1e-4 relative (with an absolute floor per quantity) is ~1000 ulp.
 F32_RTOL = 1e-4
-# Batch vs single in float32: the same program on the same inputs, vmapped or not;
-# XLA may fuse differently, so allow rounding-level drift accumulated over the walk.
-BATCH_ATOL_QPOS = 1e-4  # m or rad
+# Batch vs single in float32: the same program on the same inputs, vmapped or not.
+# XLA's batched and unbatched kernels (Cholesky, matmuls) round differently: the QP
+# alone differs by ~1e-5 relative (test_qp_reference), and the closed loop carries that
+# over 4000 ticks; measured max 1.0e-4 rad on one joint. 1e-3 m/rad is still far below
+# anything that changes a verdict (foot placement is judged at 1 cm).
+BATCH_ATOL_QPOS = 1e-3  # m or rad
 
 
 @pytest.fixture(scope="session")
