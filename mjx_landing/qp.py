@@ -21,50 +21,65 @@ through it, so:
 
 Why an interior-point method and not OSQP-style ADMM
 ----------------------------------------------------
-The issue recommended dense OSQP-style ADMM (Ruiz equilibration, per-row rho with x1000
-on equalities, alpha = 1.6, segment-wise rho adaptation). That was built and measured
-first, on the controller-shaped family of `tests/qp_problems.py`: its contact forces are
-determined only through a 1e-6..1e-4 regularization in the null space of the
-floating-base equations, which makes the problem far too ill-conditioned for a
-first-order method. Cold-start relative error of ADMM vs qpsolvers (worst of 12 problems):
-float32: 0.86 at 25 iterations, 0.80 at 100, 0.45..0.71 at 400, 0.37 at 3000 (still not
-converging: float32 round-off); float64: 0.45 at 400, 0.15 at 2000, 2.8e-3 at 8000. The
-target is 1e-3 in float32, and one ADMM iteration costs ~1/20 of an interior-point
-iteration, so ADMM would need > 3000 iterations to be worth it and does not reach 1e-3 in
-float32 at all. Mehrotra's predictor-corrector interior-point method reaches 1e-3 in
-float32 in `DEFAULT_ITERATIONS` and 1e-6 in float64 in `FLOAT64_ITERATIONS`, and its
-convergence does not depend on the conditioning.
+The issue recommended dense OSQP-style ADMM (Ruiz equilibration, cost scaling, per-row
+rho with x1000 on equalities, sigma = 1e-6, alpha = 1.6, rho adapted between segments).
+That was built first and measured on the controller-shaped family of
+`tests/qp_problems.py`: there the contact forces are determined only through the
+1e-6..1e-4 regularization in the null space of the floating-base equations, far too
+ill-conditioned for a first-order method. Worst cold-start relative error vs qpsolvers
+over 12-20 problems: float32 0.86 after 25 iterations, 0.80 after 100, 0.7 after 400,
+0.37 after 3000 (stalled at float32 round-off); float64 0.45 after 400, 0.15 after
+2000, 2.8e-3 after 8000. The target is 1e-3 in float32 and one ADMM iteration costs
+about 1/20 of an interior-point iteration, so ADMM cannot compete. The interior-point
+method below reaches 1e-3 in float32 within 15 iterations and 1e-6 in float64 within
+18, on 600 problems (see the constants).
 
 Algorithm
 ---------
-Inequality rows are stacked as [G; -I; I] x <= [h; -lb; ub], with slacks s > 0 and duals
-z > 0; rows whose bound is infinite are masked out (they never touch arithmetic), and a
-variable with lb == ub is fixed: it starts at lb, its Newton step is 0 and its `z_box` is
-whatever closes stationarity. Equality rows keep their own multipliers y.
+Primal-dual interior point, Mehrotra predictor-corrector (Nocedal & Wright 16.6), one
+factorization per iteration, everything dense and branch-free:
 
-Each iteration (one Mehrotra predictor-corrector step, Nocedal & Wright ch. 16.6):
+* Rows: inequalities are stacked as [G; -I; I] x <= [h; -lb; ub] with slacks s > 0 and
+  duals z > 0. Rows whose bound is infinite are masked out (they never meet arithmetic);
+  a variable with lb == ub is fixed: it starts at lb, its Newton step is 0, and its
+  `z_box` is whatever closes stationarity. Equalities keep multipliers y.
+* Newton system: the bound rows are eliminated into K = P + rho A'A + diag(z/s)
+  (diagonal weights, however large, do not hurt a Cholesky factorization; rho A'A is
+  compensated in the right-hand side and keeps K definite where P is only semidefinite
+  but the equalities pin x). The equality and G rows stay in a Schur complement
+  C K^-1 C' + diag(reg, s/z) with C = [A; G], instead of forming G' diag(z/s) G: that
+  cancels catastrophically in float32 once a dense row is active (z/s ~ 1e9 next to the
+  1e-6 curvatures of the contact forces; it gave NaN on qpsolvers' qptest and with
+  torque-limit rows). Both matrices get a relative diagonal regularization (`reg`,
+  `reg_dual`: redundant or zero equality rows stay solvable), are Cholesky-factored,
+  and their triangular factors are inverted by recursive doubling (`_tri_inv`: batched
+  matmuls; batched triangular solves with many right-hand sides are slow on XLA:CPU and
+  serial on GPUs), so that every solve is a few matvecs.
+* Each iteration: predictor (affine) direction, centring sigma = (mu_aff / mu)^3,
+  corrector, `correctors` Gondzio centrality correctors (each kept only if it lengthens
+  the step), then `step_fraction` = 0.99 of the step to the boundary, one length for
+  primal and dual variables.
+* Start: Mehrotra's heuristic on the least-squares KKT point with unit weights,
+  computed inside scan step 0 with that step's factorization (one factorization in the
+  compiled graph, not two).
+* Safety: the barrier target never goes below `mu_floor` times its value at the start
+  point, s and z never below sqrt(tiny), z/s never above `weight_max`, every division
+  has a guarded denominator; so no NaN/inf for any iteration count, and the unrolled
+  derivative stays converged however many iterations run (it matches finite
+  differences to 1e-11 in float64 from 15 to 100 iterations).
+* Gradients: step lengths and sigma are `stop_gradient`'ed (they are non-smooth
+  functions of the iterate); the derivative is then that of Newton's method with fixed
+  step lengths, which converges to the implicit-function derivative of the solution.
+* No Ruiz equilibration: a Newton step is invariant to diagonal scaling except through
+  the start point and the regularization, and on the family the unscaled start point
+  converged faster (worst 12/13 vs 13/14 iterations over 200 problems); float32
+  robustness comes from the Schur formulation and the relative regularization instead.
 
-1. Form H = P + G' diag(z/s) G + diag(z/s of the bound rows), regularize its diagonal
-   relatively (`Settings.reg`), Cholesky-factor it, invert the triangular factor by
-   recursive blocking (matmuls only: batched triangular solves are slow on XLA:CPU and
-   serial on GPUs), and factor the equality Schur complement A H^-1 A' (+ `reg_dual`, so
-   redundant or zero equality rows stay solvable) the same way.
-2. Predictor (affine) direction, Mehrotra's centring sigma = (mu_aff / mu)^3, corrector
-   direction, then `Settings.correctors` of Gondzio's centrality correctors -- all with
-   the one factorization (every solve is a few matvecs).
-3. Step `step_fraction` (0.99) of the way to the boundary, the same length for primal
-   and dual variables.
-
-The start point is Mehrotra's heuristic applied to the least-squares solution of the KKT
-system with unit weights. The barrier parameter never goes below `mu_floor` times its
-value at the start point (float32 round-off would otherwise make s underflow), and
-the weights z/s are capped at `weight_max`. Step lengths and the centring parameter are
-`stop_gradient`'ed: the derivative then is that of the Newton iteration for fixed step
-lengths, which converges to the implicit-function derivative at the solution.
-
-Warm start: x, y and the duals of a previous `Solution` are used; slacks are recomputed
-for the new problem and s, z are lifted to at least `warm_margin` so that the new
-iterate is interior.
+Warm start: x, y and the duals of a previous `Solution`; the slacks are recomputed for
+the new problem, then each product s_i z_i is lifted to at least mu_ws = `warm_margin` *
+(|dual residual| max|slack| + |primal residual| max|z|) of the warm point on the new
+problem: an exact solution stays where it is (mu_ws ~ 0), a stale one is re-centred in
+proportion to how stale it is.
 """
 
 from __future__ import annotations
@@ -87,13 +102,21 @@ __all__ = [
 ]
 
 DEFAULT_ITERATIONS = 15
-"""Default iteration count: cold start, float32, relative error <= 1e-3 on the family."""
+"""Default iteration count: cold start, float32, relative error <= 1e-3 vs qpsolvers.
+
+The smallest count that meets 1e-3 on all of 600 controller-shaped problems (300 single,
+300 double stance; `tests/qp_problems.wbc_like_problem`): the worst needs 15 (p99 13,
+median 9-10); worst error at 15 iterations 9e-5, median ~1e-6.
+"""
 
 FLOAT64_ITERATIONS = 20
-"""Iterations for relative error <= 1e-6 in float64 (cold start) on the family."""
+"""Iterations for relative error <= 1e-6 in float64, cold start: on the same 600
+problems the worst needs 18 (p99 17, median 10-12); worst error at 20 iterations 3e-8."""
 
 WARM_START_ITERATIONS = 8
-"""Iterations for relative error <= 1e-3 in float32 warm-started from the previous tick."""
+"""Iterations for relative error <= 1e-3 in float32 when warm-started from the previous
+tick's solution and P, q, b changed by 1%: worst of 300 problems 8 (p99 7, median 3-4).
+With a 5% change the worst needs 13 (median 5)."""
 
 # Bounds at or beyond this magnitude count as "no bound" (as +-inf).
 _BIG = 1e20
@@ -166,21 +189,22 @@ class Settings(NamedTuple):
     step_fraction: float = 0.99
     """Fraction of the step to the boundary of s, z > 0 that is taken."""
     reg: tuple = (1e-8, 1e-13)
-    """Relative diagonal regularization of H: H_ii (1 + reg) + reg * tiny. Relative, so
-    that the controller's 1e-6-curvature force directions are not damped, while the
-    factorization of a merely semidefinite H stays safe."""
+    """Relative diagonal regularization of K: K_ii (1 + reg) + reg * 1e-6 * mean K_ii.
+    Relative, because an absolute one damps the controller's 1e-6-curvature contact
+    force directions (1e-6 relative slowed the float32 tail by several iterations)."""
     reg_dual: tuple = (1e-6, 1e-12)
-    """Relative (+ absolute, same value) regularization of the equality Schur complement:
-    keeps redundant equality rows (duplicates, zero rows) solvable."""
+    """Relative (+ absolute, same value) regularization of the Schur complement: keeps
+    redundant equality rows (duplicates, zero rows) and dependent active rows solvable."""
     mu_floor: tuple = (1e-12, 1e-16)
     """Barrier parameter floor, relative to its value at the start point: low enough not
     to bias x at the accuracy each dtype reaches, high enough that z/s stays moderate, so
     that the unrolled derivative stays converged for any iteration count."""
     weight_max: tuple = (1e24, 1e40)
-    """Cap on the barrier weights z/s: overflow insurance only (never active on the
-    family; a capped weight would make the unrolled derivative inexact)."""
+    """Cap on the barrier weights z/s: overflow insurance, far above what the mu floor
+    lets z/s reach (a capped weight would make the unrolled derivative inexact)."""
     warm_margin: float = 1e-3
-    """Warm start: s and z are lifted to at least this (times the scale of the row)."""
+    """Warm start: scale of the lift of s_i z_i relative to the warm point's residuals on
+    the new problem (see the module docstring)."""
     aug: float = 1.0
     """Augmented-Lagrangian weight rho A'A in K, relative to mean(diag P)/mean(diag A'A)."""
 
@@ -297,50 +321,39 @@ def _boxtmul(d: _Data, w):
     return w[m_in + n :] - w[m_in : m_in + n]
 
 
-def _tri_inv_rec(L):
-    """Inverse of lower-triangular L (..., k, k) by recursive 2x2 blocking (small k).
-
-    [[L11, 0], [L21, L22]]^-1 = [[L11^-1, 0], [-L22^-1 L21 L11^-1, L22^-1]].
-    """
-    k = L.shape[-1]
-    if k == 1:
-        return 1.0 / L
-    h = k // 2
-    A = _tri_inv_rec(L[..., :h, :h])
-    C = _tri_inv_rec(L[..., h:, h:])
-    B = -(C @ (L[..., h:, :h] @ A))
-    top = jnp.concatenate([A, jnp.zeros(A.shape[:-1] + (k - h,), L.dtype)], -1)
-    return jnp.concatenate([top, jnp.concatenate([B, C], -1)], -2)
-
-
-_TRI_BLOCK = 8
+def _diag_blocks(L, t):
+    """The (N/t, t, t) diagonal blocks of the (N, N) matrix L."""
+    k = L.shape[0] // t
+    # (k, k, t, t) blocks in row-major order; the diagonal ones are every (k+1)-th: a
+    # strided slice (cheap to compile), not a gather.
+    return L.reshape(k, t, k, t).transpose(0, 2, 1, 3).reshape(k * k, t, t)[:: k + 1]
 
 
 def _tri_inv(L):
-    """Inverse of a lower-triangular (n, n) matrix with matmuls only.
+    """Inverse of a lower-triangular (n, n) matrix with batched matmuls only.
 
-    Blocked forward substitution: all diagonal 8x8 blocks are inverted at once
-    (`_tri_inv_rec`, batched), then block row i of the inverse is
-    D_i^-1 (E_i - L_(i,<i) X_(<i)). Batched triangular solves with a matrix right-hand
-    side are slow on XLA:CPU (and serial on GPUs); this is a few small matmuls, keeps the
-    compiled graph small, and turns every later solve into matvecs.
+    Recursive doubling: with X = inverses of the diagonal blocks of size t, the blocks of
+    size 2t are [[L11, 0], [L21, L22]]^-1 = [[X1, 0], [-X2 L21 X1, X2]], for all blocks
+    at once (one batched matmul pair per level, log2(n) levels, ~n^3/3 flops). Batched
+    triangular solves with a matrix right-hand side are slow on XLA:CPU (and serial on
+    GPUs); this keeps the compiled graph small (few distinct shapes) and turns every
+    later solve into matvecs.
     """
     n = L.shape[-1]
     if n == 0:
         return L
-    b = min(_TRI_BLOCK, n)
-    nb = -(-n // b)
-    N = nb * b
+    N = 1 << (n - 1).bit_length()  # pad to a power of 2 with an identity block
     Lp = jnp.pad(L, ((0, N - n), (0, N - n))) + jnp.diag(jnp.arange(N) >= n).astype(L.dtype)
-    diag = jnp.stack([Lp[i * b : (i + 1) * b, i * b : (i + 1) * b] for i in range(nb)])
-    Dinv = _tri_inv_rec(diag)
-    eye = jnp.eye(N, dtype=L.dtype)
-    X = Dinv[0] @ eye[:b]
-    for i in range(1, nb):
-        rows = slice(i * b, (i + 1) * b)
-        Xi = Dinv[i] @ (eye[rows] - Lp[rows, : i * b] @ X)
-        X = jnp.concatenate([X, Xi], 0)
-    return X[:n, :n]
+    X = (1.0 / jnp.diagonal(Lp))[:, None, None]  # (N, 1, 1)
+    t = 1
+    while t < N:
+        L21 = _diag_blocks(Lp, 2 * t)[:, t:, :t]  # (N/2t, t, t)
+        X1, X2 = X[0::2], X[1::2]
+        B = -(X2 @ (L21 @ X1))
+        top = jnp.concatenate([X1, jnp.zeros_like(X1)], -1)
+        X = jnp.concatenate([top, jnp.concatenate([B, X2], -1)], -2)
+        t *= 2
+    return X[0, :n, :n]
 
 
 def _regularized(M, rel, absolute):
@@ -438,8 +451,13 @@ def _step_length(st: _State, dirn, act):
     return jnp.minimum(_max_step(st.s, dirn[3], act), _max_step(st.z, dirn[2], act))
 
 
-def _ipm_step(d: _Data, st: _State, mu_min, s: Settings, reg, reg_dual, weight_max):
-    """One Mehrotra predictor-corrector iteration with Gondzio correctors."""
+def _ipm_step(d: _Data, st: _State, mu_min, s: Settings, reg, reg_dual, weight_max, first):
+    """One Mehrotra predictor-corrector iteration with Gondzio correctors.
+
+    If `first` (a traced bool; None when warm starting), `st` is `_unit_state` and the
+    result is the cold start point instead: both share this iteration's factorization,
+    so the solver compiles one factorization, not two.
+    """
     act = d.act
     n_act = jnp.maximum(jnp.sum(act), 1).astype(st.x.dtype)
     fac = _factor(d, st, reg, reg_dual, weight_max)
@@ -482,7 +500,11 @@ def _ipm_step(d: _Data, st: _State, mu_min, s: Settings, reg, reg_dual, weight_m
     floor = jnp.finfo(st.x.dtype).tiny ** 0.5
     z = jnp.where(act, jnp.maximum(st.z + a * dz, floor), 0.0)
     s_new = jnp.where(act, jnp.maximum(st.s + a * ds, floor), 1.0)
-    return _State(st.x + a * dx, st.y + a * dy, z, s_new)
+    new = _State(st.x + a * dx, st.y + a * dy, z, s_new)
+    if first is not None:
+        cold = _cold_start(d, st, fac)
+        new = jax.tree.map(lambda c, u: jnp.where(first, c, u), cold, new)
+    return new
 
 
 def _mehrotra_shift(s, z, act):
@@ -502,15 +524,20 @@ def _mehrotra_shift(s, z, act):
     return s, z
 
 
-def _cold_start(d: _Data, reg, reg_dual, weight_max) -> _State:
-    """Least-squares KKT point with unit weights: minimizes 1/2 x'Px + q'x +
-    1/2 |[G; -I; I] x - h|^2 (act rows) s.t. Ax = b; then s = h - Gx, z = -s, shifted
-    into the interior by Mehrotra's heuristic."""
+def _unit_state(d: _Data) -> _State:
+    """x at 0 (fixed variables at their value), y = 0, s = z = 1: the cold start's
+    linearization point."""
     dtype = d.P.dtype
-    act = d.act
     x0 = jnp.where(d.free, 0.0, d.x_fixed)
-    ones = _State(x0, jnp.zeros_like(d.b), act.astype(dtype), jnp.ones(act.shape, dtype))
-    fac = _factor(d, ones, reg, reg_dual, weight_max)
+    return _State(x0, jnp.zeros_like(d.b), d.act.astype(dtype), jnp.ones(d.act.shape, dtype))
+
+
+def _cold_start(d: _Data, ones: _State, fac: _Factor) -> _State:
+    """Least-squares KKT point with unit weights (`fac` is the factor at `ones`): it
+    minimizes 1/2 x'Px + q'x + 1/2 |[G; -I; I] x - h|^2 over the act rows s.t. Ax = b;
+    then s = h - Gx, z = -s, shifted into the interior by Mehrotra's heuristic."""
+    act = d.act
+    x0 = ones.x
     r_d = d.free * (d.P @ x0 + d.q)
     r_e = d.A @ x0 - d.b
     r_i = jnp.where(act, _gmul(d, x0) - d.h, 0.0)
@@ -537,9 +564,7 @@ def _warm_state(d: _Data, ws: Solution, margin) -> _State:
     slack = jnp.where(act, d.h - _gmul(d, x), 0.0)
     f = d.free.astype(dtype)
     r_dual = jnp.max(jnp.abs(f * (d.P @ x + d.q + d.A.T @ ws.y_eq + _gtmul(d, z))), initial=0.0)
-    r_prim = jnp.maximum(
-        jnp.max(jnp.abs(d.A @ x - d.b), initial=0.0), jnp.max(-slack, initial=0.0)
-    )
+    r_prim = jnp.maximum(jnp.max(jnp.abs(d.A @ x - d.b), initial=0.0), jnp.max(-slack, initial=0.0))
     s_scale = jnp.max(jnp.abs(slack), initial=0.0)
     z_scale = jnp.max(z, initial=0.0)
     tiny = jnp.finfo(dtype).tiny ** 0.5
@@ -558,7 +583,7 @@ def solve(
     *,
     iterations: int = DEFAULT_ITERATIONS,
     warm_start: Solution | None = None,
-    settings: Settings = Settings(),
+    settings: Settings | None = None,
 ) -> Solution:
     """Solve `qp` with a fixed number of interior-point iterations.
 
@@ -572,16 +597,25 @@ def solve(
         0 returns the start point.
       warm_start: a previous `Solution` for a problem of the same shapes, or None (cold
         start).
-      settings: solver constants, see `Settings`.
+      settings: solver constants, see `Settings` (None: the defaults).
 
     Returns:
       A `Solution` in the dtype of the inputs.
     """
-    return _solve(qp, iterations, warm_start, settings, trace=False)
+    return _solve(qp, iterations, warm_start, settings or Settings(), trace=False)
 
 
 def _solve(qp, iterations, warm_start, settings, trace):
-    """`solve`; with trace=True also returns x after every iteration, (iterations, n)."""
+    """`solve`; with trace=True returns (Solution, history): history[k] is the Solution
+    after k = 0, 1, ..., iterations iterations, stacked on a leading axis (for tests and
+    tuning: one compile gives every iteration count)."""
+    # Full-precision matmuls: on GPUs JAX's default for float32 may use TF32 (10-bit
+    # mantissa), far too coarse for an interior-point method's Newton systems.
+    with jax.default_matmul_precision("highest"):
+        return _solve_impl(qp, iterations, warm_start, settings, trace)
+
+
+def _solve_impl(qp, iterations, warm_start, settings, trace):
     iterations = operator.index(iterations)
     if iterations < 0:
         raise ValueError(f"iterations must be >= 0, got {iterations}")
@@ -627,48 +661,64 @@ def _solve(qp, iterations, warm_start, settings, trace):
         PA=P + rho * AtA,
     )
 
+    n_act = jnp.maximum(jnp.sum(act), 1).astype(dtype)
+
+    def floor_of(st):
+        mu = jnp.sum(jnp.where(act, st.s * st.z, 0.0)) / n_act
+        return lax.stop_gradient(jnp.maximum(mu_floor * mu, jnp.finfo(dtype).tiny))
+
     if warm_start is None:
-        st = _cold_start(d, reg, reg_dual, weight_max)
+        # Scan step 0 computes the cold start from the unit state (see `_ipm_step`).
+        st = _unit_state(d)
+        length = iterations + 1
     else:
         ws = jax.tree.map(lambda a: jnp.asarray(a, dtype), warm_start)
         st = _warm_state(d, ws, settings.warm_margin)
-    n_act = jnp.maximum(jnp.sum(act), 1).astype(dtype)
-    mu_min = mu_floor * jnp.sum(jnp.where(act, st.s * st.z, 0.0)) / n_act
-    mu_min = lax.stop_gradient(jnp.maximum(mu_min, jnp.finfo(dtype).tiny))
+        length = iterations
 
-    def step(st, _):
-        st = _ipm_step(d, st, mu_min, settings, reg, reg_dual, weight_max)
-        return st, (st.x if trace else None)
+    def finish(st: _State) -> Solution:
+        x, y_eq, z_ineq = st.x, st.y, st.z[:m_in]
+        z_lb, z_ub = st.z[m_in : m_in + n], st.z[m_in + n :]
+        stat = P @ x + q + A.T @ y_eq + G.T @ z_ineq
+        # Fixed variables: their multiplier is whatever closes stationarity.
+        z_box = jnp.where(fixed, -stat, z_ub - z_lb)
+        inf = lambda v: jnp.max(jnp.abs(v), initial=0.0)  # noqa: E731
+        pos = lambda v: jnp.max(v, initial=0.0)  # noqa: E731
+        viol_h = jnp.where(has_h, G @ x - h0, 0.0)
+        viol_lb = jnp.where(has_lb_, lb0 - x, 0.0)
+        viol_ub = jnp.where(has_ub_, x - ub0, 0.0)
+        primal = jnp.maximum(
+            jnp.maximum(inf(A @ x - b), pos(viol_h)), jnp.maximum(pos(viol_lb), pos(viol_ub))
+        )
+        gap = (
+            jnp.sum(jnp.maximum(-viol_h, 0.0) * z_ineq)
+            + jnp.sum(jnp.where(has_lb, jnp.maximum(-viol_lb, 0.0) * z_lb, 0.0))
+            + jnp.sum(jnp.where(has_ub, jnp.maximum(-viol_ub, 0.0) * z_ub, 0.0))
+        )
+        return Solution(
+            x=x,
+            y_eq=y_eq,
+            z_ineq=z_ineq,
+            z_box=z_box,
+            primal_residual=primal,
+            dual_residual=inf(stat + z_box),
+            gap=gap,
+        )
 
-    st, xs = lax.scan(step, st, None, length=iterations)
+    def step(carry, i):
+        st, mu_min = carry
+        first = (i == 0) if warm_start is None else None
+        st = _ipm_step(d, st, mu_min, settings, reg, reg_dual, weight_max, first)
+        if first is not None:  # the floor is relative to the start point's mu
+            mu_min = jnp.where(first, floor_of(st), mu_min)
+        return (st, mu_min), (finish(st) if trace else None)
 
-    x = st.x
-    y_eq = st.y
-    z_ineq = st.z[:m_in]
-    z_box = st.z[m_in + n :] - st.z[m_in : m_in + n]
-    stat = P @ x + q + A.T @ y_eq + G.T @ z_ineq
-    # Fixed variables: their multiplier is whatever closes stationarity.
-    z_box = jnp.where(fixed, -stat, z_box)
-
-    inf = lambda v: jnp.max(jnp.abs(v), initial=0.0)  # noqa: E731
-    pos = lambda v: jnp.max(v, initial=0.0)  # noqa: E731
-    viol_h = jnp.where(has_h, G @ x - h0, 0.0)
-    viol_lb = jnp.where(has_lb_, lb0 - x, 0.0)
-    viol_ub = jnp.where(has_ub_, x - ub0, 0.0)
-    primal = jnp.maximum(
-        jnp.maximum(inf(A @ x - b), pos(viol_h)), jnp.maximum(pos(viol_lb), pos(viol_ub))
-    )
-    dual = inf(stat + z_box)
-    gap = jnp.sum(jnp.maximum(-viol_h, 0.0) * z_ineq)
-    gap += jnp.sum(jnp.where(has_lb, jnp.maximum(-viol_lb, 0.0) * st.z[m_in : m_in + n], 0.0))
-    gap += jnp.sum(jnp.where(has_ub, jnp.maximum(-viol_ub, 0.0) * st.z[m_in + n :], 0.0))
-    sol = Solution(
-        x=x,
-        y_eq=y_eq,
-        z_ineq=z_ineq,
-        z_box=z_box,
-        primal_residual=primal,
-        dual_residual=dual,
-        gap=gap,
-    )
-    return (sol, xs) if trace else sol
+    st0 = st
+    (st, _), history = lax.scan(step, (st, floor_of(st)), jnp.arange(length))
+    sol = finish(st)
+    if not trace:
+        return sol
+    if warm_start is not None:  # prepend the start point: history[k] = k iterations
+        start = finish(st0)
+        history = jax.tree.map(lambda a, v: jnp.concatenate([a[None], v]), start, history)
+    return sol, history

@@ -223,3 +223,160 @@ def reference_solution(qp: QP, solver: str = "proxqp"):
 def relative_error(x, x_ref) -> float:
     x = np.asarray(x, np.float64)
     return float(np.linalg.norm(x - x_ref) / max(np.linalg.norm(x_ref), 1e-300))
+
+
+# --------------------------------------------------------------- other test problems
+
+
+def qpsolvers_problems() -> list[tuple[str, QP, np.ndarray | None]]:
+    """qpsolvers' own sample problems as dense `QP`s: (name, problem, known x or None).
+
+    `get_sparse_least_squares(20)` is converted to a dense QP (P = R'R, q = -R's).
+    """
+    import qpsolvers.problems as samples
+    import scipy.sparse as spa
+
+    def dense(v, vector=False):
+        if v is None:
+            return None
+        v = v.toarray() if spa.issparse(v) else np.asarray(v, np.float64)
+        return v.reshape(-1) if vector else v
+
+    out = []
+    for name in (
+        "get_qpsut01",
+        "get_qpsut02",
+        "get_qpsut03",
+        "get_qpsut04",
+        "get_qpsut05",
+        "get_qptest",
+        "get_qpgurdu",
+        "get_qpgurabs",
+        "get_qpgureq",
+    ):
+        problem, solution = getattr(samples, name)()
+        P, q, G, h, A, b, lb, ub = problem.unpack()
+        A = dense(A)
+        if A is not None and A.ndim == 1:
+            A = A[None, :]  # qpsut04 has a flat A
+        qp = QP(
+            dense(P),
+            dense(q, True),
+            A,
+            dense(b, True),
+            dense(G),
+            dense(h, True),
+            dense(lb, True),
+            dense(ub, True),
+        )
+        out.append((name[4:], qp, solution.x))
+    R, s, G, h, A, b, lb, ub = samples.get_sparse_least_squares(20)
+    R = dense(R)
+    qp = QP(R.T @ R, -R.T @ s, dense(A), dense(b, True), dense(G), dense(h, True), lb, None)
+    out.append(("sparse_least_squares", qp, None))
+    return out
+
+
+def pad_problem(qp: QP, n: int, m_eq: int, m_in: int) -> QP:
+    """Embed `qp` in a larger one with the same solution on the first variables.
+
+    Extra variables are fixed at 0 (lb == ub == 0, P_ii = 1), extra equality rows are zero
+    rows with b = 0 (redundant), extra inequality rows have h = +inf (absent). None fields
+    become zero-row blocks. Lets problems of different sizes share one compiled solver.
+    """
+    P, q, A, b, G, h, lb, ub = to_numpy64(qp)
+    n0 = P.shape[0]
+    A = np.zeros((0, n0)) if A is None else A
+    b = np.zeros(0) if b is None else b
+    G = np.zeros((0, n0)) if G is None else G
+    h = np.zeros(0) if h is None else h
+    lb = np.full(n0, -np.inf) if lb is None else lb
+    ub = np.full(n0, np.inf) if ub is None else ub
+    if n0 > n or A.shape[0] > m_eq or G.shape[0] > m_in:
+        raise ValueError("pad_problem: target sizes are smaller than the problem")
+    Pp = np.eye(n)
+    Pp[:n0, :n0] = P
+    Ap = np.zeros((m_eq, n))
+    Ap[: A.shape[0], :n0] = A
+    Gp = np.zeros((m_in, n))
+    Gp[: G.shape[0], :n0] = G
+    return QP(
+        Pp,
+        np.concatenate([q, np.zeros(n - n0)]),
+        Ap,
+        np.concatenate([b, np.zeros(m_eq - A.shape[0])]),
+        Gp,
+        np.concatenate([h, np.full(m_in - G.shape[0], np.inf)]),
+        np.concatenate([lb, np.zeros(n - n0)]),
+        np.concatenate([ub, np.zeros(n - n0)]),
+    )
+
+
+def with_redundant_equalities(qp: QP) -> QP:
+    """Append a duplicate of the first equality row and a zero row with b = 0."""
+    P, q, A, b, G, h, lb, ub = qp
+    A2 = np.concatenate([A, A[:1], np.zeros((1, A.shape[1]), A.dtype)])
+    b2 = np.concatenate([b, b[:1], np.zeros(1, b.dtype)])
+    return QP(P, q, A2, b2, G, h, lb, ub)
+
+
+def perturb(qp: QP, rng: np.random.Generator, eps: float = 0.01) -> QP:
+    """The next control tick: P, q, b changed by a relative `eps` (P stays PSD: S P S)."""
+    n = qp.P.shape[0]
+    S = 1.0 + eps * rng.standard_normal(n)
+    return qp._replace(
+        P=(S[:, None] * qp.P * S[None, :]).astype(qp.P.dtype),
+        q=(qp.q * (1.0 + eps * rng.standard_normal(n))).astype(qp.q.dtype),
+        b=(qp.b * (1.0 + eps * rng.standard_normal(qp.b.shape))).astype(qp.b.dtype),
+    )
+
+
+def kkt_problem(rng: np.random.Generator, n: int = 8, m_eq: int = 2, m_in: int = 5):
+    """A QP built backwards from its KKT point, with strict complementarity margins.
+
+    Returns (qp, x, y, z, z_box). Two G rows are active (z >= 0.5), the others have
+    slack >= 0.5; variable 0 sits on its lower bound, variable 1 on its upper bound
+    (|z_box| >= 0.5), variable 2 is fixed (lb == ub), the rest are strictly inside.
+    The active set therefore survives perturbations of q and b of size << 0.5, which is
+    what finite differences of the solution need.
+    """
+    M = rng.standard_normal((n, n))
+    P = M.T @ M / n + np.eye(n)
+    A = rng.standard_normal((m_eq, n))
+    G = rng.standard_normal((m_in, n))
+    x = rng.uniform(-1.0, 1.0, n)
+    y = rng.standard_normal(m_eq)
+    z = np.zeros(m_in)
+    z[:2] = rng.uniform(0.5, 2.0, 2)
+    slack = np.zeros(m_in)
+    slack[2:] = rng.uniform(0.5, 2.0, m_in - 2)
+    lb = x - rng.uniform(0.5, 2.0, n)
+    ub = x + rng.uniform(0.5, 2.0, n)
+    z_box = np.zeros(n)
+    lb[0], z_box[0] = x[0], -rng.uniform(0.5, 2.0)
+    ub[1], z_box[1] = x[1], rng.uniform(0.5, 2.0)
+    lb[2] = ub[2] = x[2]
+    z_box[2] = rng.standard_normal()
+    lb[3] = -np.inf  # an infinite bound on a free variable
+    q = -(P @ x + A.T @ y + G.T @ z + z_box)
+    qp = QP(P, q, A, A @ x, G, G @ x + slack, lb, ub)
+    return qp, x, y, z, z_box
+
+
+def stack(problems, dtype) -> QP:
+    """Batch same-shaped problems along a new leading axis (numpy, `dtype`)."""
+    return QP(*(np.stack([np.asarray(p[i], dtype) for p in problems]) for i in range(8)))
+
+
+def pad_duals(sol, qp: QP, n: int, m_eq: int, m_in: int):
+    """(x, y, z, z_box) of a qpsolvers solution of `qp`, padded like `pad_problem`."""
+    P, q, A, b, G, h, lb, ub = qp
+    n0 = P.shape[0]
+    me = 0 if A is None else A.shape[0]
+    mi = 0 if G is None else G.shape[0]
+
+    def pad(v, k, size):
+        v = np.zeros(0) if v is None or k == 0 else np.asarray(v, np.float64).reshape(-1)
+        return np.concatenate([v, np.zeros(size - v.shape[0])])
+
+    return pad(sol.x, n0, n), pad(sol.y, me, m_eq), pad(sol.z, mi, m_in), pad(sol.z_box, n0, n)

@@ -130,8 +130,8 @@ def test_expand_counts_and_columns(spec):
     soft = hac[hac.gains == "soft"].iloc[0]
     assert json.loads(soft.gains_b) == [50.0, 1.0, 1.0]
     assert json.loads(hac[hac.gains == "proposed"].iloc[0].gains_k) == [1340.0, 11.0, 5.4]
-    assert set(jobs[jobs.style == "HS"].heel_angle_deg) == {2.5, 5.0}
-    assert (jobs.style == jobs.variant.str[:2]).all()
+    assert set(jobs[jobs["style"] == "HS"].heel_angle_deg) == {2.5, 5.0}
+    assert (jobs["style"] == jobs.variant.str[:2]).all()
     assert (
         jobs.terrain_id == [f"3:{e}:{t}" for e, t in zip(jobs.experiment, jobs.trial, strict=True)]
     ).all()
