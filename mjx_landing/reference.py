@@ -26,7 +26,10 @@ from mjx_landing.robot import measure_mujoco
 def _exact_solve(problem: qp_lib.QP) -> np.ndarray:
     import qpsolvers
 
-    p = {k: np.asarray(v, np.float64) for k, v in problem._asdict().items()}
+    p = {k: None if v is None else np.asarray(v, np.float64) for k, v in problem._asdict().items()}
+    for mat, vec in (("A", "b"), ("G", "h")):
+        if p[mat] is not None and p[mat].shape[0] == 0:  # no such rows in this form
+            p[mat] = p[vec] = None
     x = qpsolvers.solve_qp(
         p["P"], p["q"], G=p["G"], h=p["h"], A=p["A"], b=p["b"],
         lb=p["lb"], ub=p["ub"], solver="proxqp", eps_abs=1e-9, eps_rel=0.0,
@@ -83,13 +86,15 @@ def simulate_mujoco(
     @jax.jit
     def build_fn(rs, row, st):
         refs, st = ctl.walk_refs(w.sp, row, rs, st, vp)
-        return wbc.build_qp(w.wcfg, w.idx, rs, refs), refs, st
+        return wbc.formulate(w.wcfg, w.idx, rs, refs)[0], refs, st
 
     @jax.jit
-    def exact_tail_fn(rs, row, st, met, refs, problem, x):
-        tau = wbc.torques(w.idx, w.wcfg, rs, x)[0]
-        r = jnp.abs(problem.A @ x - problem.b).max()
-        primal = jnp.maximum(r, jnp.maximum(problem.G @ x - problem.h, 0.0).max())
+    def exact_tail_fn(rs, row, st, met, refs, x):
+        # The exact solution of the configured form, mapped back to z = (qdd, beta).
+        z = wbc.formulate(w.wcfg, w.idx, rs, refs)[1](x)
+        tau = wbc.torques(w.idx, w.wcfg, rs, z)[0]
+        full = wbc.build_qp(w.wcfg, w.idx, rs, refs)  # equalities hold in either form
+        primal = jnp.abs(full.A @ z - full.b).max()
         met, ok, sample = finish(met, rs, row, st, refs, tau, primal, jnp.zeros_like(primal))
         return tau, met, ok, sample
 
@@ -114,7 +119,7 @@ def simulate_mujoco(
         if exact_qp:
             problem, refs, st = build_fn(rs, row, st)
             x = _exact_solve(problem)
-            tau, met, ok, sample = exact_tail_fn(rs, row, st, met, refs, problem, x)
+            tau, met, ok, sample = exact_tail_fn(rs, row, st, met, refs, x)
         else:
             tau, st, met, ok, sample = tick_fn(rs, row, st, met)
         d.ctrl[:] = np.asarray(tau)

@@ -22,7 +22,6 @@ import numpy as np
 from mujoco import mjx
 
 from mjx_landing import controller as ctl
-from mjx_landing import qp as qp_lib
 from mjx_landing import wbc
 from mjx_landing.robot import RobotIndex, measure_mjx
 
@@ -380,7 +379,7 @@ def make_simulate(w: Walker):
         st = ctl.initial_ctrl_state(rs)
         refs, _ = ctl.walk_refs(w.sp, row0, rs, st, vp)
         # A well-converged cold solve seeds the warm start of the first tick.
-        warm = qp_lib.solve(wbc.build_qp(w.wcfg, w.idx, rs, refs), iterations=COLD_ITERATIONS)
+        warm = wbc.cold_solution(w.wcfg, w.idx, rs, refs, COLD_ITERATIONS)
         st = st._replace(warm=warm)
         met = init_metrics(mon.n_slots, dtype)
         xs = jax.tree_util.tree_map(lambda a: a.reshape((T // every, every) + a.shape[1:]), xs)

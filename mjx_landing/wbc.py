@@ -14,7 +14,8 @@ Objective (2): ||A_ob z - b_ob||^2_W1 + ||z||^2_W2 with rows for
   - joint posture; and W2 regularization.
 Constraints: floating-base rows of (1); zero stance-foot acceleration; beta >= 0 and
 beta = 0 on points not in contact (lb == ub == 0); joint limits as acceleration bounds;
-actuator torque limits. Torque by (3).
+optionally (`WBCConfig.torque_limits_in_qp`) the actuator torque limits as 2 nu rows.
+Torque by (3), clipped to the actuator limits.
 """
 
 from __future__ import annotations
@@ -60,10 +61,17 @@ class WBCConfig:
     w_reg_beta: float = 1e-6  # beta in N
     joint_limit_horizon: float = 0.05  # s, joint limits as acceleration bounds
     qp_iterations: int = 8  # interior-point iterations per tick, warm-started (qp.py)
+    # The paper and the walking issue clip the torque of (3) to the actuator limits; as
+    # 2 nu = 44 inequality rows in the QP they roughly halve the solver's speed (Schur
+    # complement of 62 instead of 18 rows), so they are off by default.
+    torque_limits_in_qp: bool = False
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
-            if name == "qp_iterations":
+            if name == "torque_limits_in_qp":
+                if not isinstance(value, bool):
+                    raise InvalidConfig(f"WBCConfig.{name} must be True or False, got {value!r}.")
+            elif name == "qp_iterations":
                 if not isinstance(value, int) or value < 0:
                     raise InvalidConfig(
                         f"WBCConfig.qp_iterations must be an integer >= 0, got {value!r}."
@@ -132,17 +140,40 @@ def contact_maps(cfg: WBCConfig, rs: RobotState):
     return U, JU
 
 
-def build_qp(cfg: WBCConfig, idx: RobotIndex, rs: RobotState, ref: TaskRefs) -> qp_lib.QP:
-    """The QP (2) for one control tick."""
+class QPBlocks(NamedTuple):
+    """The QP (2) by blocks. z = (qdd, beta); the cost has no qdd-beta cross terms.
+
+    cost 1/2 qdd'P_q qdd + q_q'qdd + 1/2 beta'P_b beta + q_b'beta; equalities
+    E qdd - D beta = f (floating-base rows of (1), then zero stance-foot acceleration);
+    bounds on qdd (joint limits) and on beta (>= 0, or fixed 0); optional G z <= h.
+    """
+
+    P_q: jax.Array  # (nv, nv)
+    q_q: jax.Array  # (nv,)
+    P_b: jax.Array  # (nb, nb)
+    q_b: jax.Array  # (nb,)
+    E: jax.Array  # (6 + 12, nv), stance rows zero for a foot not in stance
+    D: jax.Array  # (6 + 12, nb)
+    f: jax.Array  # (6 + 12,)
+    eq_active: jax.Array  # (6 + 12,) 1 where the row exists
+    lb_q: jax.Array  # (nv,)
+    ub_q: jax.Array
+    lb_b: jax.Array  # (nb,)
+    ub_b: jax.Array
+    G: jax.Array  # (m_in, nv + nb)
+    h: jax.Array  # (m_in,)
+
+
+def qp_blocks(
+    cfg: WBCConfig, idx: RobotIndex, rs: RobotState, ref: TaskRefs, maps=None
+) -> QPBlocks:
+    """The blocks of the QP (2) for one control tick (`maps`: `contact_maps(cfg, rs)`)."""
     nv = rs.qvel.shape[0]
     nb = N_FEET * N_CORNERS * N_EDGES
     dtype = rs.M.dtype
-    U, JU = contact_maps(cfg, rs)
+    U, JU = contact_maps(cfg, rs) if maps is None else maps
 
-    def acc_rows(J):  # task rows act on qdd only
-        return jnp.concatenate([J, jnp.zeros((J.shape[0], nb), dtype)], axis=1)
-
-    # Centroidal momentum rate, in acceleration units (divided by the mass).
+    # Centroidal momentum rate, in acceleration units (divided by the mass): rows on beta.
     m = idx.mass
     U_flat = U.reshape(N_FEET * N_CORNERS, 3, N_EDGES)
     r = (rs.corner_pos - rs.com).reshape(-1, 3)
@@ -152,19 +183,16 @@ def build_qp(cfg: WBCConfig, idx: RobotIndex, rs: RobotState, ref: TaskRefs) -> 
         ref.com_acc + cfg.com_kp * (ref.com_pos - rs.com) + cfg.com_kd * (ref.com_vel - rs.com_vel)
     )
     g = jnp.array([0.0, 0.0, GRAVITY], dtype)
-    rows = [
-        (jnp.concatenate([jnp.zeros((3, nv), dtype), F_lin], 1), c_dd + g, cfg.w_com),
-        (
-            jnp.concatenate([jnp.zeros((3, nv), dtype), F_ang], 1),
-            -cfg.angmom_kd * rs.angmom / m,
-            cfg.w_angmom,
-        ),
+    rows_b = [
+        (F_lin, c_dd + g, cfg.w_com),
+        (F_ang, -cfg.angmom_kd * rs.angmom / m, cfg.w_angmom),
     ]
-    # Pelvis and torso upright, facing +x.
+    # Rows on qdd. Pelvis and torso upright, facing +x.
+    rows_q = []
     eye = jnp.eye(3, dtype=dtype)
     for b in range(rs.trunk_rot.shape[0]):
         a = cfg.trunk_kp * rotation_error(eye, rs.trunk_rot[b]) - cfg.trunk_kd * rs.trunk_angvel[b]
-        rows.append((acc_rows(rs.trunk_jac[b]), a - rs.trunk_jdot_qdot[b], cfg.w_trunk))
+        rows_q.append((rs.trunk_jac[b], a - rs.trunk_jdot_qdot[b], cfg.w_trunk))
     # Swing foot, eq. (4): x_ddot_r = x_ddot_d + K_v (x_dot_d - x_dot) + K_p (x_d - x).
     for k in range(N_FEET):
         a_lin = (
@@ -178,38 +206,40 @@ def build_qp(cfg: WBCConfig, idx: RobotIndex, rs: RobotState, ref: TaskRefs) -> 
             + cfg.foot_kp_rot * rotation_error(ref.foot_rot[k], rs.sole_rot[k])
         )
         a = jnp.concatenate([a_lin, a_ang]) - rs.sole_jdot_qdot[k]
-        rows.append((acc_rows(rs.sole_jac[k]), a, cfg.w_foot * ref.foot_task[k]))
+        rows_q.append((rs.sole_jac[k], a, cfg.w_foot * ref.foot_task[k]))
     # Posture of the hinges.
     jd, jq = idx.joint_dof, idx.joint_qpos
     sel = jnp.zeros((jd.size, nv), dtype).at[jnp.arange(jd.size), jd].set(1.0)
     q_home = jnp.asarray(idx.q_home[jq], dtype)
     a_post = cfg.posture_kp * (q_home - rs.qpos[jq]) - cfg.posture_kd * rs.qvel[jd]
-    rows.append((acc_rows(sel), a_post, cfg.w_posture))
+    rows_q.append((sel, a_post, cfg.w_posture))
 
-    A_ob = jnp.concatenate([r_[0] for r_ in rows])
-    b_ob = jnp.concatenate([r_[1] for r_ in rows])
-    w = jnp.concatenate([jnp.broadcast_to(r_[2], (r_[0].shape[0],)) for r_ in rows])
-    w2 = jnp.concatenate(
-        [jnp.full((nv,), cfg.w_reg_qdd, dtype), jnp.full((nb,), cfg.w_reg_beta, dtype)]
-    )
-    P = A_ob.T @ (w[:, None] * A_ob) + jnp.diag(w2)
-    q = -A_ob.T @ (w * b_ob)
+    def least_squares(rows, w_reg, n):
+        A_ob = jnp.concatenate([r_[0] for r_ in rows])
+        b_ob = jnp.concatenate([r_[1] for r_ in rows])
+        w = jnp.concatenate([jnp.broadcast_to(r_[2], (r_[0].shape[0],)) for r_ in rows])
+        P = A_ob.T @ (w[:, None] * A_ob) + w_reg * jnp.eye(n, dtype=dtype)
+        return P, -A_ob.T @ (w * b_ob)
+
+    P_q, q_q = least_squares(rows_q, cfg.w_reg_qdd, nv)
+    P_b, q_b = least_squares(rows_b, cfg.w_reg_beta, nb)
 
     # Equalities: floating-base rows of (1), then zero stance-foot acceleration.
-    A_fb = jnp.concatenate([rs.M[:6], -JU[:6]], axis=1)
-    b_fb = -rs.h[:6]
-    s = jnp.repeat(ref.stance, 6)[:, None]
-    A_st = s * acc_rows(rs.sole_jac.reshape(N_FEET * 6, nv))
-    b_st = s[:, 0] * (-rs.sole_jdot_qdot.reshape(-1) - cfg.stance_kd * rs.sole_vel.reshape(-1))
-    A = jnp.concatenate([A_fb, A_st])
-    b = jnp.concatenate([b_fb, b_st])
+    s = jnp.repeat(ref.stance, 6)
+    E = jnp.concatenate([rs.M[:6], s[:, None] * rs.sole_jac.reshape(N_FEET * 6, nv)])
+    D = jnp.concatenate([JU[:6], jnp.zeros((N_FEET * 6, nb), dtype)])
+    f_st = s * (-rs.sole_jdot_qdot.reshape(-1) - cfg.stance_kd * rs.sole_vel.reshape(-1))
+    f = jnp.concatenate([-rs.h[:6], f_st])
+    eq_active = jnp.concatenate([jnp.ones((6,), dtype), s.astype(dtype)])
 
     # Torque limits: tau = M_q qdd + h_q - (J^T U)_q beta within +-tau_max.
-    ad = jnp.asarray(idx.actuator_dof)
-    T = jnp.concatenate([rs.M[ad], -JU[ad]], axis=1)
-    tmax = jnp.asarray(idx.torque_limit, dtype)
-    G = jnp.concatenate([T, -T])
-    h = jnp.concatenate([tmax - rs.h[ad], tmax + rs.h[ad]])
+    G, h = jnp.zeros((0, nv + nb), dtype), jnp.zeros((0,), dtype)
+    if cfg.torque_limits_in_qp:
+        ad = jnp.asarray(idx.actuator_dof)
+        T = jnp.concatenate([rs.M[ad], -JU[ad]], axis=1)
+        tmax = jnp.asarray(idx.torque_limit, dtype)
+        G = jnp.concatenate([T, -T])
+        h = jnp.concatenate([tmax - rs.h[ad], tmax + rs.h[ad]])
 
     # Bounds: joint limits as accelerations over a short horizon; beta >= 0, or fixed 0.
     dt = cfg.joint_limit_horizon
@@ -218,25 +248,69 @@ def build_qp(cfg: WBCConfig, idx: RobotIndex, rs: RobotState, ref: TaskRefs) -> 
     hi = 2.0 * (jnp.asarray(idx.joint_range[:, 1], dtype) - qj - qdj * dt) / dt**2
     lo = jnp.minimum(lo, hi)  # keep lb <= ub when a joint is already past its limit
     inf = jnp.asarray(jnp.inf, dtype)
-    lb_q = jnp.full((nv,), -inf).at[jd].set(lo)
-    ub_q = jnp.full((nv,), inf).at[jd].set(hi)
     act = jnp.repeat(ref.corner_active.reshape(-1), N_EDGES)
-    lb = jnp.concatenate([lb_q, jnp.zeros((nb,), dtype)])
-    ub = jnp.concatenate([ub_q, jnp.where(act > 0, inf, 0.0)])
-    return qp_lib.QP(P=P, q=q, A=A, b=b, G=G, h=h, lb=lb, ub=ub)
+    return QPBlocks(
+        P_q=P_q, q_q=q_q, P_b=P_b, q_b=q_b, E=E, D=D, f=f, eq_active=eq_active,
+        lb_q=jnp.full((nv,), -inf).at[jd].set(lo),
+        ub_q=jnp.full((nv,), inf).at[jd].set(hi),
+        lb_b=jnp.zeros((nb,), dtype),
+        ub_b=jnp.where(act > 0, inf, 0.0),
+        G=G, h=h,
+    )  # fmt: skip
 
 
-def torques(idx: RobotIndex, cfg: WBCConfig, rs: RobotState, z: jax.Array):
+def _full_qp(k: QPBlocks) -> qp_lib.QP:
+    nv, nb = k.q_q.shape[0], k.q_b.shape[0]
+    zero = jnp.zeros((nv, nb), k.P_q.dtype)
+    return qp_lib.QP(
+        P=jnp.block([[k.P_q, zero], [zero.T, k.P_b]]),
+        q=jnp.concatenate([k.q_q, k.q_b]),
+        A=jnp.concatenate([k.E, -k.D], axis=1),
+        b=k.f,
+        G=k.G,
+        h=k.h,
+        lb=jnp.concatenate([k.lb_q, k.lb_b]),
+        ub=jnp.concatenate([k.ub_q, k.ub_b]),
+    )
+
+
+def build_qp(
+    cfg: WBCConfig, idx: RobotIndex, rs: RobotState, ref: TaskRefs, maps=None
+) -> qp_lib.QP:
+    """The full QP (2) over z = (qdd, beta) for one control tick."""
+    return _full_qp(qp_blocks(cfg, idx, rs, ref, maps))
+
+
+def formulate(cfg: WBCConfig, idx: RobotIndex, rs: RobotState, ref: TaskRefs, maps=None):
+    """(QP, recover): the QP the solver gets and recover(x) -> z = (qdd, beta).
+
+    Only the full form exists now; the indirection keeps the call sites independent of
+    it. (A form with qdd eliminated, a 32-variable bound-only QP over beta, was tried:
+    exact in float64, but its reduced Hessian 1e-6 I + O(0.3) cannot hold the 1e-6
+    internal-force curvature in float32, which gave torque errors of 2-9% in double
+    support against 2e-3 for this form.)
+    """
+    return build_qp(cfg, idx, rs, ref, maps), lambda x: x
+
+
+def torques(idx: RobotIndex, cfg: WBCConfig, rs: RobotState, z: jax.Array, maps=None):
     """Eq. (3): tau = M_q xi_ddot* + C_q xi_dot + g_q - J^T lambda*, clipped."""
     nv = rs.qvel.shape[0]
     qdd, beta = z[:nv], z[nv:]
-    U, JU = contact_maps(cfg, rs)
+    U, JU = contact_maps(cfg, rs) if maps is None else maps
     tau_full = rs.M @ qdd + rs.h - JU @ beta
     ad = jnp.asarray(idx.actuator_dof)
     tmax = jnp.asarray(idx.torque_limit, z.dtype)
     tau = jnp.clip(tau_full[ad], -tmax, tmax)
     f = jnp.einsum("fcxe,fce->fcx", U, beta.reshape(N_FEET, N_CORNERS, N_EDGES))
     return tau, qdd, f
+
+
+def cold_solution(
+    cfg: WBCConfig, idx: RobotIndex, rs: RobotState, ref: TaskRefs, iterations: int
+) -> qp_lib.Solution:
+    """A cold solve of this tick's QP (in the configured form), to seed warm starts."""
+    return qp_lib.solve(formulate(cfg, idx, rs, ref)[0], iterations=iterations)
 
 
 def control(
@@ -254,11 +328,12 @@ def control(
     tick then holds `fallback_tau` (the previous torque) and warm-starts the next tick
     from a zeroed solution, so one bad tick neither poisons the state nor the solver.
     """
-    problem = build_qp(cfg, idx, rs, ref)
+    maps = contact_maps(cfg, rs)
+    problem, recover = formulate(cfg, idx, rs, ref, maps)
     sol = qp_lib.solve(problem, iterations=cfg.qp_iterations, warm_start=warm_start)
     ok = jnp.all(jnp.isfinite(sol.x))
     sol = jax.tree_util.tree_map(lambda a: jnp.where(ok, a, jnp.zeros_like(a)), sol)
-    tau, qdd, f = torques(idx, cfg, rs, sol.x)
+    tau, qdd, f = torques(idx, cfg, rs, recover(sol.x), maps)
     if fallback_tau is not None:
         tau = jnp.where(ok, tau, fallback_tau.astype(tau.dtype))
     return QPOutput(tau=tau, qdd=qdd, contact_force=f, solution=sol, ok=ok)

@@ -1,0 +1,132 @@
+"""The controller's QP (2) on real robot states from MuJoCo C, against qpsolvers.
+
+The QP test family (`test_qp.py`) is synthetic; these are the controller's own QPs, at
+home and at perturbed states along a heel-strike plan. Tolerances:
+- F64_REL 1e-6: float64, qp.FLOAT64_ITERATIONS, against proxqp on the same problem.
+- F32_REL 1e-3: float32, qp.DEFAULT_ITERATIONS (cold), against proxqp on the same
+  float32 problem, on z = (qdd, beta): NOT met on these QPs (strict xfail). Measured
+  worst 2.1e-3 (median 5.6e-4) over 8 states, and neither 30-60 iterations nor any
+  regularization, mu-floor, augmentation or corrector setting tried went below 2e-3:
+  a float32 floor. The error lies in the internal contact forces (force patterns with
+  no net wrench, which only the 1e-6 regularization determines); rounding the problem
+  data to float32 alone moves the exact solution by up to 1.6e-3.
+- F32_TAU_REL 1e-3: what the controller applies, the torques of (3) from the float32
+  solution, against those from the exact solution of the same float32 problem.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from qp_problems import reference_solution, relative_error
+
+from mjx_landing import controller as ctl
+from mjx_landing import qp as qp_lib
+from mjx_landing import rollout, wbc
+from mjx_landing.exceptions import InvalidConfig
+from mjx_landing.robot import measure_mujoco
+from mjx_landing.walk import WalkSetup
+
+F64_REL = 1e-6
+F32_REL = 1e-3
+F32_TAU_REL = 1e-3
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return WalkSetup.create("HS", 2, hac=True)
+
+
+def _states(setup, n=6, seed=0):
+    """(RobotState, schedule row) pairs: home, and perturbed states at swing/stance rows."""
+    rng = np.random.default_rng(seed)
+    m = setup.m_c
+    sched = setup.schedule
+    T = sched.com_pos.shape[0]
+    rows = np.linspace(0, T - 1, n).astype(int)
+    out = []
+    for i, r in enumerate(rows):
+        d = rollout.initial_data(m)
+        if i:
+            d.qpos[7:] += rng.normal(0, 0.03, m.nq - 7)
+            d.qvel[:] = rng.normal(0, 0.2, m.nv)
+        mujoco.mj_forward(m, d)
+        out.append((measure_mujoco(m, d, setup.idx), ctl.Schedule(*[a[r] for a in sched])))
+    return out
+
+
+def _problems(setup, rs, row, cfg):
+    w = setup.walker(m=None)
+    rs = jax.tree_util.tree_map(jnp.asarray, rs)
+    st = ctl.initial_ctrl_state(rs)
+    refs, _ = ctl.walk_refs(w.sp, row, rs, st, setup.variant)
+    k = wbc.qp_blocks(cfg, setup.idx, rs, refs)
+    return k, wbc.formulate(cfg, setup.idx, rs, refs)
+
+
+def test_float64_solver_matches_qpsolvers_on_controller_qps(setup):
+    cfg = wbc.WBCConfig()
+    solve = jax.jit(lambda p: qp_lib.solve(p, iterations=qp_lib.FLOAT64_ITERATIONS).x)
+    with jax.enable_x64(True):
+        for rs, row in _states(setup):
+            _, (problem, _) = _problems(setup, rs, row, cfg)
+            ref = reference_solution(problem).x
+            assert relative_error(solve(problem), ref) <= F64_REL
+
+
+@pytest.fixture(scope="module")
+def float32_solutions(setup):
+    """(state, problem, float32 solver x, proxqp x) on 8 float32 controller QPs."""
+    cfg = wbc.WBCConfig()
+    solve = jax.jit(lambda p: qp_lib.solve(p, iterations=qp_lib.DEFAULT_ITERATIONS).x)
+    out = []
+    for rs, row in _states(setup, n=8, seed=1):
+        rs32 = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float32), rs)
+        _, (problem, _) = _problems(setup, rs32, row, cfg)
+        out.append((rs32, problem, np.asarray(solve(problem)), reference_solution(problem).x))
+    return out
+
+
+@pytest.mark.xfail(strict=True, reason="float32 floor ~2e-3 on real controller QPs (docstring)")
+def test_float32_solver_meets_1e3_on_controller_qps(float32_solutions):
+    worst = max(relative_error(x, ref) for _, _, x, ref in float32_solutions)
+    assert worst <= F32_REL, worst
+
+
+def test_float32_torques_match_exact_qp_torques(setup, float32_solutions):
+    cfg = wbc.WBCConfig()
+    tau = jax.jit(lambda rs, z: wbc.torques(setup.idx, cfg, rs, z)[0])
+    worst = 0.0
+    for rs, _, x, ref in float32_solutions:
+        t_ref = np.asarray(tau(rs, jnp.asarray(ref, jnp.float32)), np.float64)
+        worst = max(worst, relative_error(tau(rs, jnp.asarray(x)), t_ref))
+    assert worst <= F32_TAU_REL, worst
+
+
+def test_joint_limits_as_bounds_and_optional_torque_rows(setup):
+    rs, row = _states(setup, n=2)[1]
+    rs = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float32), rs)
+    k, (problem, _) = _problems(setup, rs, row, wbc.WBCConfig())
+    assert problem.P.shape == (60, 60) and problem.A.shape == (18, 60)
+    assert np.isfinite(np.asarray(problem.lb[6:28])).all()  # hinge accelerations bounded
+    assert problem.G.shape[0] == 0
+    # no cost couples qdd and beta (what makes the blocks a faithful split)
+    assert np.abs(np.asarray(problem.P[:28, 28:])).max() == 0.0
+    _, (with_tau, _) = _problems(setup, rs, row, wbc.WBCConfig(torque_limits_in_qp=True))
+    assert with_tau.G.shape == (44, 60)
+
+
+@pytest.mark.parametrize(
+    "kw, words",
+    [
+        ({"torque_limits_in_qp": 1}, "True or False"),
+        ({"qp_iterations": -1}, "qp_iterations"),
+        ({"w_com": float("nan")}, "w_com"),
+    ],
+)
+def test_bad_config_says_what_to_fix(kw, words):
+    with pytest.raises(InvalidConfig, match=words):
+        wbc.WBCConfig(**kw)
