@@ -160,24 +160,53 @@ def _device_kind() -> str:
     return f"{d.platform}:{d.device_kind}"
 
 
-def _run_sweep_cmd(spec, out, args, title: str) -> int:
-    """Shared by `table2` and `sweep`: run or resume, then write the report."""
+def _cluster(args: argparse.Namespace):
+    """(Cluster, None) from the `table2`/`sweep` worker flags, or (None, error sentence)."""
+    from mjx_landing import parallel
+
+    c = parallel.Cluster(args.num_processes, args.process_id, args.coordinator)
+    return (None, parallel.cluster_error(c)) if parallel.cluster_error(c) else (c, None)
+
+
+def _start_cluster(cluster, args: argparse.Namespace) -> None:
+    """jax.distributed for workers with a coordinator: before JAX touches a device."""
+    if cluster.distributed and not args.dry_run:
+        from mjx_landing import parallel
+
+        parallel.init_distributed(cluster)
+
+
+def _run_sweep_cmd(spec, out, args, title: str, cluster) -> int:
+    """Shared by `table2` and `sweep`: run or resume (this worker's chunks), then write
+    the results and the report (process 0, or the last independent worker)."""
     import time
 
-    from mjx_landing import report, sweep
+    from mjx_landing import parallel, sweep
 
+    n, pid = cluster.num_processes, cluster.process_id
     if args.dry_run:
         sweep.run_sweep(
-            spec, out, lambda jobs: None, dry_run=True, seconds_per_rollout=args.estimate
-        )
+            spec, out, lambda jobs: None, dry_run=True, seconds_per_rollout=args.estimate,
+            process_id=pid, num_processes=n,
+        )  # fmt: skip
         return 0
+    _start_cluster(cluster, args)
     import jax
 
     from mjx_landing import experiment
 
     on_gpu = jax.default_backend() != "cpu"
-    print(f"device: {_device_kind()} ({len(jax.devices())} device(s))", flush=True)
+    n_local = len(jax.local_devices())
+    who = f", worker {pid} of {n}" if n > 1 else ""
+    print(f"device: {_device_kind()} ({n_local} local device(s){who})", flush=True)
     runner = experiment.ChunkRunner(spec.chunk_size)
+    if runner.compiled_batch_size != spec.chunk_size:
+        print(
+            f"note: chunks of {spec.chunk_size} are padded to {runner.compiled_batch_size} "
+            f"rollouts (a multiple of the {n_local} devices); a chunk size that is a multiple "
+            "avoids the waste.",
+            flush=True,
+        )
     t0 = time.perf_counter()
     meta = {
         "command": " ".join(sys.argv),
@@ -185,19 +214,39 @@ def _run_sweep_cmd(spec, out, args, title: str) -> int:
         "seed": spec.seed,
         "config": spec.to_dict(),
         "gpu": on_gpu,
+        "local_devices": n_local,
+        "num_processes": n,
     }
-    df = sweep.run_sweep(spec, out, runner, meta=meta)
-    wall = time.perf_counter() - t0
-    sweep.finalize(out, {**meta, "wall_time_s": wall})
-    paths = report.write_table2(
-        df,
-        out,
-        title=title,
-        meta={"device": meta["device"], "seed": spec.seed, "wall time [s]": round(wall, 1)},
-    )
-    names = ", ".join(p.name for p in (paths.md, paths.csv, paths.png))
-    print(f"wrote {out}/results.parquet, run.json, {names}")
-    print(paths.md.read_text())
+
+    def finish(df):
+        from mjx_landing import report  # only where the results are written
+
+        wall = time.perf_counter() - t0
+        sweep.finalize(out, {**meta, "wall_time_s": wall})
+        paths = report.write_table2(
+            df,
+            out,
+            title=title,
+            meta={"device": meta["device"], "seed": spec.seed, "wall time [s]": round(wall, 1)},
+        )
+        names = ", ".join(p.name for p in (paths.md, paths.csv, paths.png))
+        print(f"wrote {out}/results.parquet, run.json, {names}")
+        print(paths.md.read_text())
+
+    try:
+        df = parallel.run_sweep_worker(spec, out, runner, cluster, meta=meta, finish=finish)
+    except parallel.ClusterError as e:
+        print(f"mjx-landing: worker {pid} of {n}: {e}", file=sys.stderr)
+        return 1
+    if df is None:
+        print(
+            f"worker {pid} of {n}: done; "
+            + (
+                "process 0 wrote the results."
+                if cluster.distributed
+                else "the last worker to finish writes the results."
+            )
+        )
     return 0
 
 
@@ -221,13 +270,19 @@ def _cmd_table2(args: argparse.Namespace) -> int:
 
     if args.terrains is not None and args.terrains <= 0:
         return _fail(f"--terrains must be a positive integer, got {args.terrains}.")
+    cluster, err = _cluster(args)
+    if err:
+        return _fail(err)
     try:
         overrides: dict = {"seed": args.seed}
         if args.terrains is None:
+            _start_cluster(cluster, args)  # before JAX picks its backend
             import jax
 
-            # The same command scales up where there is an accelerator.
-            args.terrains = 16 if jax.default_backend() == "cpu" else 1000
+            # The same command scales up where there is an accelerator. On a 2-core CPU
+            # one terrain per experiment (8 rollouts) takes about ten minutes, most of it
+            # compiling; 16 take about 1.5 hours.
+            args.terrains = 1 if jax.default_backend() == "cpu" else 1000
         overrides["terrains"] = args.terrains
         if args.gains is not None:
             overrides["gains"] = _gains_for_sweep(args.gains)
@@ -236,7 +291,9 @@ def _cmd_table2(args: argparse.Namespace) -> int:
         spec = sweep.load_sweep(args.config or "table2", overrides=overrides)
     except MjxLandingError as e:
         return _fail(str(e))
-    return _run_sweep_cmd(spec, Path(args.out), args, "Table II: landing success on uneven terrain")
+    return _run_sweep_cmd(
+        spec, Path(args.out), args, "Table II: landing success on uneven terrain", cluster
+    )
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -245,11 +302,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from mjx_landing import sweep
     from mjx_landing.exceptions import MjxLandingError
 
+    cluster, err = _cluster(args)
+    if err:
+        return _fail(err)
     try:
         spec = sweep.load_sweep(args.file)
     except MjxLandingError as e:
         return _fail(str(e))
-    return _run_sweep_cmd(spec, Path(args.out), args, f"Sweep {spec.name}")
+    return _run_sweep_cmd(spec, Path(args.out), args, f"Sweep {spec.name}", cluster)
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -322,9 +382,27 @@ def build_parser() -> argparse.ArgumentParser:
             "--estimate", type=float, default=None, help="seconds per rollout for --dry-run"
         )
 
+    def cluster_flags(p):
+        g = p.add_argument_group(
+            "several workers", "split the sweep's chunks over processes/hosts (docs/cluster.md)"
+        )
+        g.add_argument(
+            "--num-processes", type=int, default=1, metavar="N", help="workers in all (1)"
+        )
+        g.add_argument(
+            "--process-id", type=int, default=0, metavar="I", help="this worker: 0..N-1 (0)"
+        )
+        g.add_argument(
+            "--coordinator",
+            default=None,
+            metavar="HOST:PORT",
+            help="process 0's address for jax.distributed (same on every worker); without "
+            "it the workers run independently",
+        )
+
     p_t2 = sub.add_parser("table2", help="the paper's Table II on N random terrains per experiment")
     p_t2.add_argument(
-        "--terrains", type=int, default=None, help="terrains per experiment (CPU 16, GPU 1000)"
+        "--terrains", type=int, default=None, help="terrains per experiment (CPU 1, GPU 1000)"
     )
     p_t2.add_argument("--seed", type=int, default=0, help="master seed of the terrains")
     p_t2.add_argument(
@@ -335,11 +413,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p_t2.add_argument("--chunk-size", type=int, default=None, help="rollouts per batch/chunk")
     sweep_flags(p_t2)
+    cluster_flags(p_t2)
     p_t2.set_defaults(func=_cmd_table2)
 
     p_sw = sub.add_parser("sweep", help="run a sweep defined in a TOML file (see sweeps/)")
     p_sw.add_argument("file", help="sweeps/FILE.toml or a sweep name")
     sweep_flags(p_sw)
+    cluster_flags(p_sw)
     p_sw.set_defaults(func=_cmd_sweep)
 
     p_f = sub.add_parser("figures", help="the paper's Fig. 3, 5, 6, 7 from our own rollouts")
@@ -357,6 +437,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_rep = sub.add_parser("report", help="rebuild table2.md/csv/png from a sweep's results")
     p_rep.add_argument("dir", help="a sweep output directory")
     p_rep.set_defaults(func=_cmd_report)
+
+    from mjx_landing import doe  # JAX-free at import; JAX only inside its command
+
+    doe.add_parser(sub)
     return parser
 
 

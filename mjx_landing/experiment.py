@@ -5,6 +5,12 @@ terrain preset, many trials x variants) becomes one vmapped MJX rollout, with th
 terrain (batched tile poses), the variant (FF/HS, heel angle, HAC and its gains) as
 per-rollout arrays. One compiled program serves every chunk of a sweep: the chunk is
 padded to the sweep's chunk size.
+
+With several devices (default: every local device of the process) the batch is sharded
+over them (`parallel.shard_vmap`: a 1-D mesh over the batch axis, ``P('batch')`` on the
+batched model fields ``geom_pos``/``geom_quat``, the initial data and the variant
+parameters; the schedule and the other model fields replicated). The compiled batch is
+then the chunk size rounded up to a multiple of the device count, the chunk padded to it.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from mujoco import mjx
 
 from mjx_landing import controller as ctl
 from mjx_landing import gains as gains_lib
-from mjx_landing import rollout
+from mjx_landing import parallel, rollout
 from mjx_landing import terrain as terrain_lib
 from mjx_landing.walk import WalkSetup
 
@@ -38,6 +44,8 @@ class _Compiled:
     d0: mjx.Data
     in_axes: object
     compile_s: float
+    shardings: tuple | None = None
+    """Per-argument input shardings (model, d0, schedule, variant); None on one device."""
 
 
 def load_terrain(ref: str, overrides: dict | None) -> terrain_lib.TerrainPreset:
@@ -73,12 +81,32 @@ def variant_batch(jobs: pd.DataFrame) -> ctl.VariantParams:
 
 
 class ChunkRunner:
-    """Callable jobs -> results for `sweep.run_sweep`, caching compiled programs."""
+    """Callable jobs -> results for `sweep.run_sweep`, caching compiled programs.
 
-    def __init__(self, batch_size: int, *, log_every: int = 0, verbose: bool = True):
+    ``batch_size``: the most jobs of a chunk. ``devices``: where the batch runs, sharded
+    over them: None = every local device, an int k = the first k local devices, or a
+    list of local devices; the compiled batch (:attr:`compiled_batch_size`) is
+    ``batch_size`` rounded up to a multiple of their number. ``gait_overrides``: fields
+    of `gait.GaitConfig` for every walk (e.g. shorter ``t_init``/``t_final`` in tests).
+    """
+
+    def __init__(
+        self,
+        batch_size: int,
+        *,
+        log_every: int = 0,
+        verbose: bool = True,
+        devices=None,
+        gait_overrides: dict | None = None,
+    ):
         self.batch_size = int(batch_size)
+        if self.batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size!r}")
         self.log_every = log_every
         self.verbose = verbose
+        self.devices = parallel.resolve_devices(devices)
+        self.compiled_batch_size = parallel.round_up(self.batch_size, len(self.devices))
+        self.gait_overrides = dict(gait_overrides or {})
         self._cache: dict[tuple, _Compiled] = {}
         self.last_logs = None
 
@@ -87,18 +115,20 @@ class ChunkRunner:
         if key in self._cache:
             return self._cache[key]
         preset = load_terrain(terrain_ref, overrides)
-        base = WalkSetup.create("HS", steps)
+        base = WalkSetup.create("HS", steps, **self.gait_overrides)
         m_c, layout, ids = terrain_lib.build_terrain_model(
             preset, base.plan.footstep_pos, base.plan.footstep_foot
         )
         rcfg = rollout.RolloutConfig(log_every=self.log_every)
-        setup = WalkSetup.create("HS", steps, m_c=m_c, rcfg=rcfg)
-        mx = mjx.put_model(m_c)
+        setup = WalkSetup.create("HS", steps, m_c=m_c, rcfg=rcfg, **self.gait_overrides)
+        # mjx puts on jax.devices()[0], which another process owns under jax.distributed
+        dev = self.devices[0]
+        mx = mjx.put_model(m_c, device=dev)
         w = setup.walker(mx)
         sim = rollout.make_simulate(w)
         sched = rollout.pad_schedule(w, setup.schedule)
-        B = self.batch_size
-        d1 = setup.initial_batch()
+        B = self.compiled_batch_size
+        d1 = mjx.put_data(m_c, rollout.initial_data(m_c), device=dev)  # = initial_batch()
         d0 = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (B,) + a.shape), d1)
         trials = np.zeros(B, int)
         mx_b, in_axes = terrain_lib.batch_model(
@@ -108,14 +138,28 @@ class ChunkRunner:
             lambda a: jnp.broadcast_to(jnp.asarray(a, jnp.float32), (B,) + np.shape(a)),
             setup.variant,
         )
-        fn = jax.jit(jax.vmap(sim, in_axes=(in_axes, 0, None, 0)))
+        axes = (in_axes, 0, None, 0)
+        nd = len(self.devices)
+        if nd == 1:
+            shardings = None
+            fn = jax.jit(jax.vmap(sim, in_axes=axes))
+            d0, sched = jax.device_put((d0, sched), dev)
+            mx_b, vp = jax.device_put((mx_b, vp), dev)
+        else:
+            mesh = parallel.batch_mesh(self.devices)
+            shardings = parallel.batch_shardings(axes, mesh)
+            fn = parallel.shard_vmap(sim, axes, mesh)
+            mx_b, d0, sched, vp = jax.device_put((mx_b, d0, sched, vp), shardings)
         if self.verbose:
-            print(f"compiling the batched rollout ({B} rollouts, {preset.name}) ...", flush=True)
+            on = f", sharded over {nd} devices" if nd > 1 else ""
+            print(
+                f"compiling the batched rollout ({B} rollouts, {preset.name}{on}) ...", flush=True
+            )
         t0 = time.perf_counter()
         compiled = fn.lower(mx_b, d0, sched, vp).compile()
         c = _Compiled(
             setup, mx, layout, ids, preset, compiled, sched, d0, in_axes,
-            time.perf_counter() - t0,
+            time.perf_counter() - t0, shardings,
         )  # fmt: skip
         self._cache[key] = c
         return c
@@ -125,7 +169,7 @@ class ChunkRunner:
         overrides = json.loads(first.overrides) if isinstance(first.overrides, str) else {}
         c = self._compiled(first.terrain, overrides, int(first.steps))
         n = len(jobs)
-        B = self.batch_size
+        B = self.compiled_batch_size
         if n > B:
             raise ValueError(f"a chunk of {n} jobs exceeds the compiled batch size {B}")
         padded = pd.concat([jobs] + [jobs.iloc[[0]]] * (B - n), ignore_index=True)
@@ -137,6 +181,10 @@ class ChunkRunner:
         samples = terrain_lib.TerrainSample(*(np.stack(x) for x in zip(*samples, strict=True)))
         mx_b, _ = terrain_lib.batch_model(c.mx, c.tile_ids, samples)
         vp = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float32), variant_batch(padded))
+        if c.shardings is None:
+            mx_b, vp = jax.device_put((mx_b, vp), self.devices[0])
+        else:
+            mx_b, vp = jax.device_put((mx_b, vp), (c.shardings[0], c.shardings[3]))
         met, log, _ = jax.block_until_ready(c.fn(mx_b, c.d0, c.sched, vp))
         met = jax.tree_util.tree_map(np.asarray, met)
         self.last_logs = log if self.log_every else None

@@ -50,6 +50,13 @@ Output folder of :func:`run_sweep`:
   :mod:`mjx_landing.stats` plus the job columns).
 - ``run.json``: the caller's ``meta`` merged with what the engine knows (rollouts,
   chunks, resumed and computed chunks, elapsed and compute seconds, environment).
+
+Several workers (processes, hosts) can share one output folder: worker ``p`` of ``n``
+(``run_sweep(..., process_id=p, num_processes=n)`` or :func:`run_chunks`) runs only the
+chunks ``i % n == p``, and the results are finalized once every chunk has a shard
+(:func:`missing_chunks`); `mjx_landing.parallel.run_sweep_worker` coordinates the
+workers through ``jax.distributed``. Shards written by a worker also record its
+``process_id``; temporary files carry host and pid, so workers never clash.
 """
 
 from __future__ import annotations
@@ -95,8 +102,12 @@ __all__ = [
     "finalize",
     "git_commit",
     "load_sweep",
+    "missing_chunks",
+    "prepare_sweep",
     "resolve_sweep_path",
+    "run_chunks",
     "run_sweep",
+    "worker_chunks",
 ]
 
 #: Version of the job order and folder layout; part of the fingerprint.
@@ -623,7 +634,8 @@ def _fsync_dir(path: Path) -> None:
 
 def _atomic_write(path: Path, write: Callable[[Any], None]) -> None:
     """Write through ``write(fileobj)`` to a temp file beside ``path``, fsync, replace."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    # host and pid: workers on several hosts may share the folder (network file system)
+    tmp = path.with_name(f".{path.name}.{platform.node()}.{os.getpid()}.tmp")
     try:
         with open(tmp, "wb") as f:
             write(f)
@@ -808,32 +820,26 @@ def _merge_chunk(jobs: pd.DataFrame, res: Any, i: int) -> pd.DataFrame:
     return merged
 
 
-def run_sweep(
-    spec: SweepSpec,
-    out_dir: str | Path,
-    run_chunk: Callable[[pd.DataFrame], pd.DataFrame],
-    *,
-    chunk_size: int | None = None,
-    dry_run: bool = False,
-    progress: bool = True,
-    meta: Mapping[str, Any] | None = None,
-    seconds_per_rollout: float | None = None,
-    command: str | None = None,
-) -> pd.DataFrame:
-    """Run (or resume) every rollout of ``spec`` chunk by chunk into ``out_dir``.
+def _check_worker(process_id: Any, num_processes: Any) -> tuple[int, int]:
+    if not _is_int(num_processes) or num_processes < 1:
+        raise InvalidConfig(f"num_processes must be an integer >= 1, got {num_processes!r}.")
+    if not _is_int(process_id) or not 0 <= process_id < num_processes:
+        raise InvalidConfig(
+            f"process_id must be an integer within 0..{num_processes - 1}, got {process_id!r}."
+        )
+    return int(process_id), int(num_processes)
 
-    ``run_chunk(jobs)`` gets a chunk of the jobs table (:func:`expand`) and returns one
-    row per job with its ``job`` column plus the metric columns of the results
-    contract; job columns of the table win over same-named result columns. Finished
-    chunks are written as shards and skipped on the next run of the same sweep; a
-    folder of another sweep is refused before anything runs. ``chunk_size`` overrides
-    ``spec.chunk_size`` on a fresh folder (a resumed folder keeps its own).
-    ``dry_run``: print the plan, write nothing, return the jobs table. Otherwise returns
-    the results table (also in ``out_dir/results.parquet``, see :func:`finalize`).
-    ``command``: the command shown in the resume hint (default: ``sys.argv``).
-    """
-    t0 = time.perf_counter()
-    out = Path(out_dir)
+
+def worker_chunks(n_chunks: int, process_id: int = 0, num_processes: int = 1) -> list[int]:
+    """The chunk indices worker ``process_id`` of ``num_processes`` runs: ``i % n == id``."""
+    pid, n = _check_worker(process_id, num_processes)
+    return list(range(pid, int(n_chunks), n))
+
+
+def _resolve(
+    spec: SweepSpec, out: Path, chunk_size: int | None
+) -> tuple[dict | None, int, pd.DataFrame, list[tuple[int, int]]]:
+    """(stored sweep.json, chunk size, jobs, chunk bounds) of ``spec`` in ``out``."""
     _check_out_dir(out)
     stored = _read_sweep_json(out)
     _refuse_other_sweep(out, stored, spec)
@@ -848,58 +854,136 @@ def run_sweep(
             )
         c = old
     jobs = expand(spec, chunk_size=c)
-    bounds = chunk_bounds(jobs)
+    return stored, c, jobs, chunk_bounds(jobs)
+
+
+def _write_sweep_json(out: Path, spec: SweepSpec, c: int, jobs: pd.DataFrame, n_chunks: int):
+    (out / "shards").mkdir(parents=True, exist_ok=True)
+    _write_json(
+        out / "sweep.json",
+        {
+            "format": _FORMAT,
+            "engine_version": ENGINE_VERSION,
+            "fingerprint": spec.fingerprint,
+            "name": spec.name,
+            "chunk_size": c,
+            "n_rollouts": len(jobs),
+            "n_chunks": n_chunks,
+            "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+            "source": spec.source,
+            "spec": spec.to_dict(),
+        },
+    )
+
+
+def prepare_sweep(spec: SweepSpec, out_dir: str | Path, chunk_size: int | None = None) -> dict:
+    """Create ``out_dir`` with its ``sweep.json`` (or check the one there belongs to
+    ``spec``) without running anything; returns ``{"chunk_size", "n_chunks",
+    "n_rollouts"}``. Workers of a multi-process sweep call it once (process 0) before
+    any of them runs chunks, so all resume the same folder with the same chunk size."""
+    out = Path(out_dir)
+    stored, c, jobs, bounds = _resolve(spec, out, chunk_size)
+    if stored is None:
+        _write_sweep_json(out, spec, c, jobs, len(bounds))
+    (out / "shards").mkdir(parents=True, exist_ok=True)
+    return {"chunk_size": c, "n_chunks": len(bounds), "n_rollouts": len(jobs)}
+
+
+def _shard_present(path: Path, fingerprint: str, chunk: int, n_rows: int) -> bool:
+    """A cheap check (the parquet footer only) that a shard of this chunk is there."""
+    import pyarrow.parquet as pq
+
+    if not path.is_file():
+        return False
+    try:
+        info = json.loads((pq.read_schema(path).metadata or {})[_SHARD_KEY])
+    except Exception:  # unreadable: not present
+        return False
+    return (
+        info.get("fingerprint") == fingerprint
+        and info.get("chunk") == chunk
+        and info.get("n_rows") == n_rows
+    )
+
+
+def missing_chunks(out_dir: str | Path) -> list[int]:
+    """Chunk indices of the sweep in ``out_dir`` that have no shard yet (from the
+    shards' metadata; :func:`finalize` checks the rows themselves)."""
+    out = Path(out_dir)
+    stored = _read_sweep_json(out) if out.is_dir() else None
+    if stored is None:
+        raise InvalidConfig(f"{out} holds no sweep.json; run the sweep into it first.")
+    spec = SweepSpec.from_dict(stored.get("spec", {}), source=str(out / "sweep.json"))
+    jobs = expand(spec, chunk_size=_check_chunk_size(stored.get("chunk_size")))
+    return [
+        i
+        for i, (a, b) in enumerate(chunk_bounds(jobs))
+        if not _shard_present(_shard_path(out, i), spec.fingerprint, i, b - a)
+    ]
+
+
+def run_chunks(
+    spec: SweepSpec,
+    out_dir: str | Path,
+    run_chunk: Callable[[pd.DataFrame], pd.DataFrame],
+    *,
+    chunk_size: int | None = None,
+    progress: bool = True,
+    command: str | None = None,
+    process_id: int = 0,
+    num_processes: int = 1,
+) -> dict[str, Any]:
+    """Run (or resume) this worker's chunks of ``spec`` into ``out_dir``; no finalizing.
+
+    Worker ``process_id`` of ``num_processes`` takes the chunks ``i % num_processes ==
+    process_id`` (:func:`worker_chunks`); the default single worker takes them all.
+    Workers may share one folder at the same time (each writes only its own shards,
+    atomically). Returns what happened: ``process_id``, ``num_processes``, ``host``,
+    ``n_chunks``, ``own_chunks``, ``resumed_chunks``, ``computed_chunks``,
+    ``compute_s``, ``elapsed_s`` and ``missing_chunks`` (the sweep's chunks, of every
+    worker, still without a shard afterwards).
+    """
+    t0 = time.perf_counter()
+    pid, n_proc = _check_worker(process_id, num_processes)
+    out = Path(out_dir)
+    stored, c, jobs, bounds = _resolve(spec, out, chunk_size)
     fp = spec.fingerprint
     job_ids = jobs["job"].to_numpy()
+    mine = worker_chunks(len(bounds), pid, n_proc)
 
     done: set[int] = set()
     if out.is_dir():
-        for i, (a, b) in enumerate(bounds):
+        for i in mine:
+            a, b = bounds[i]
             if _read_shard(_shard_path(out, i), fp, i, job_ids[a:b]) is not None:
                 done.add(i)
-    done_rows = sum(b - a for i, (a, b) in enumerate(bounds) if i in done)
+    own_rows = sum(bounds[i][1] - bounds[i][0] for i in mine)
+    done_rows = sum(bounds[i][1] - bounds[i][0] for i in done)
 
-    if dry_run:
-        for line in _plan_lines(spec, jobs, len(bounds), c, done_rows, seconds_per_rollout):
-            print(line)
-        print(f"  dry run: nothing written to {out}")
-        return jobs
-
-    (out / "shards").mkdir(parents=True, exist_ok=True)
     if stored is None:
-        _write_json(
-            out / "sweep.json",
-            {
-                "format": _FORMAT,
-                "engine_version": ENGINE_VERSION,
-                "fingerprint": fp,
-                "name": spec.name,
-                "chunk_size": c,
-                "n_rollouts": len(jobs),
-                "n_chunks": len(bounds),
-                "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
-                "source": spec.source,
-                "spec": spec.to_dict(),
-            },
-        )
+        _write_sweep_json(out, spec, c, jobs, len(bounds))
+    (out / "shards").mkdir(parents=True, exist_ok=True)
 
     from tqdm.auto import tqdm
 
+    desc = spec.name if n_proc == 1 else f"{spec.name} [{pid}/{n_proc}]"
     pbar = tqdm(
-        total=len(jobs),
+        total=own_rows,
         initial=done_rows,
         unit="rollout",
-        desc=spec.name,
+        desc=desc,
         disable=None if progress else True,
         dynamic_ncols=True,
     )
     computed = 0
+    compute_s = 0.0
     current = 0
     try:
-        for i, (a, b) in enumerate(bounds):
+        for i in mine:
             if i in done:
                 continue
             current = i
+            a, b = bounds[i]
             chunk_jobs = jobs.iloc[a:b].reset_index(drop=True)
             tc = time.perf_counter()
             res = run_chunk(chunk_jobs.copy())
@@ -912,8 +996,11 @@ def run_sweep(
                 "seconds": seconds,
                 "engine_version": ENGINE_VERSION,
             }
+            if n_proc > 1:
+                info["process_id"] = pid
             _write_shard(_shard_path(out, i), merged, info)
             computed += 1
+            compute_s += seconds
             pbar.update(len(merged))
     except BaseException as e:
         pbar.close()
@@ -921,19 +1008,119 @@ def run_sweep(
         kind = (
             "interrupted" if isinstance(e, KeyboardInterrupt) else f"stopped ({type(e).__name__})"
         )
+        whose = "" if n_proc == 1 else f" of worker {pid}/{n_proc}"
         print(
-            f"{kind} at chunk {current + 1}/{len(bounds)}: {saved} chunk(s) are saved in "
-            f"{out / 'shards'}; run the same command again to resume: "
+            f"{kind} at chunk {current + 1}/{len(bounds)}: {saved} chunk(s){whose} are saved "
+            f"in {out / 'shards'}; run the same command again to resume: "
             f"{command or _command_line()}",
             file=sys.stderr,
         )
         raise
     pbar.close()
-    run_info = {
+    missing = (
+        []
+        if n_proc == 1
+        else [
+            i
+            for i, (a, b) in enumerate(bounds)
+            if not _shard_present(_shard_path(out, i), fp, i, b - a)
+        ]
+    )
+    return {
+        "process_id": pid,
+        "num_processes": n_proc,
+        "host": platform.node(),
+        "n_chunks": len(bounds),
+        "own_chunks": len(mine),
         "resumed_chunks": len(done),
         "computed_chunks": computed,
+        "compute_s": round(compute_s, 3),
+        "elapsed_s": round(time.perf_counter() - t0, 3),
+        "missing_chunks": missing,
+    }
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out_dir: str | Path,
+    run_chunk: Callable[[pd.DataFrame], pd.DataFrame],
+    *,
+    chunk_size: int | None = None,
+    dry_run: bool = False,
+    progress: bool = True,
+    meta: Mapping[str, Any] | None = None,
+    seconds_per_rollout: float | None = None,
+    command: str | None = None,
+    process_id: int = 0,
+    num_processes: int = 1,
+    finalize_when_complete: bool = True,
+) -> pd.DataFrame | None:
+    """Run (or resume) every rollout of ``spec`` chunk by chunk into ``out_dir``.
+
+    ``run_chunk(jobs)`` gets a chunk of the jobs table (:func:`expand`) and returns one
+    row per job with its ``job`` column plus the metric columns of the results
+    contract; job columns of the table win over same-named result columns. Finished
+    chunks are written as shards and skipped on the next run of the same sweep; a
+    folder of another sweep is refused before anything runs. ``chunk_size`` overrides
+    ``spec.chunk_size`` on a fresh folder (a resumed folder keeps its own).
+    ``dry_run``: print the plan, write nothing, return the jobs table. Otherwise returns
+    the results table (also in ``out_dir/results.parquet``, see :func:`finalize`).
+    ``command``: the command shown in the resume hint (default: ``sys.argv``).
+
+    Several workers: with ``num_processes`` > 1 this call runs only the chunks of worker
+    ``process_id`` (:func:`run_chunks`; other workers may run theirs into the same
+    folder at the same time) and finalizes only if every chunk of the sweep then has a
+    shard; otherwise it returns None. ``finalize_when_complete=False``: never finalize
+    here, return None (a coordinator finalizes, see `parallel.run_sweep_worker`).
+    """
+    t0 = time.perf_counter()
+    out = Path(out_dir)
+    pid, n_proc = _check_worker(process_id, num_processes)
+    if dry_run:
+        stored, c, jobs, bounds = _resolve(spec, out, chunk_size)
+        fp = spec.fingerprint
+        job_ids = jobs["job"].to_numpy()
+        done: set[int] = set()
+        if out.is_dir():
+            for i, (a, b) in enumerate(bounds):
+                if _read_shard(_shard_path(out, i), fp, i, job_ids[a:b]) is not None:
+                    done.add(i)
+        done_rows = sum(b - a for i, (a, b) in enumerate(bounds) if i in done)
+        for line in _plan_lines(spec, jobs, len(bounds), c, done_rows, seconds_per_rollout):
+            print(line)
+        if n_proc > 1:
+            mine = worker_chunks(len(bounds), pid, n_proc)
+            rows = sum(bounds[i][1] - bounds[i][0] for i in mine)
+            left = sum(bounds[i][1] - bounds[i][0] for i in mine if i not in done)
+            print(
+                f"  worker {pid} of {n_proc}: {len(mine)} chunk(s) (i % {n_proc} == {pid}), "
+                f"{rows} rollouts, {left} to run"
+            )
+        print(f"  dry run: nothing written to {out}")
+        return jobs
+
+    info = run_chunks(
+        spec, out, run_chunk, chunk_size=chunk_size, progress=progress, command=command,
+        process_id=pid, num_processes=n_proc,
+    )  # fmt: skip
+    if not finalize_when_complete:
+        return None
+    if info["missing_chunks"]:
+        print(
+            f"worker {pid} of {n_proc} is done; {len(info['missing_chunks'])} chunk(s) of "
+            f"other workers are still missing in {out / 'shards'}: the last worker to finish "
+            "writes the results (or run `mjx-landing sweep` once more without "
+            "--num-processes).",
+            file=sys.stderr,
+        )
+        return None
+    run_info = {
+        "resumed_chunks": info["resumed_chunks"],
+        "computed_chunks": info["computed_chunks"],
         "elapsed_s": round(time.perf_counter() - t0, 3),
     }
+    if n_proc > 1:
+        run_info["num_processes"] = n_proc
     return finalize(out, meta, run_info=run_info)
 
 
