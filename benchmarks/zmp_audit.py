@@ -134,6 +134,10 @@ def main(argv=None):
         ),
     }
     (out / "zmp_audit.json").write_text(json.dumps(res, indent=2) + "\n")
+    np.savez_compressed(
+        out / "zmp_audit.npz", time=log.time, ft_zmp=log.zmp, contact_cop=cop,
+        ft_outside_m=ft_out, cop_outside_m=cop_out, corners_in_contact=n_corners,
+    )  # fmt: skip
     print(json.dumps(res, indent=2))
 
     import matplotlib
