@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from test_sweep import fake_metrics  # the same deterministic fake results
 
 from mjx_landing import sweep
 
@@ -208,33 +209,6 @@ def test_chunk_runner_sharded_equals_one_device_real():
 
 
 # --------------------------------------------------------------------------- processes
-
-VARIANT_INDEX = {"FF": 0, "HS": 1, "FF+HAC": 2, "HS+HAC": 3}
-
-
-def fake_metrics(jobs: pd.DataFrame) -> pd.DataFrame:
-    """Deterministic fake results of a chunk (as in test_sweep)."""
-    v = jobs["variant"].map(VARIANT_INDEX).to_numpy()
-    t = jobs["trial"].to_numpy()
-    a = jobs["heel_angle_deg"].to_numpy()
-    success = (t * 7 + v * 3 + np.round(a).astype(int)) % 4 != 0
-    return pd.DataFrame(
-        {
-            "job": jobs["job"].to_numpy(),
-            "success": success,
-            "failure_mode": np.where(success, None, "fell").astype(object),
-            "failure_time_s": np.where(success, np.nan, 1.0 + 0.25 * t),
-            "peak_impact_force_n": 400.0 + 10.0 * v + t,
-            "foot_placement_error_max_m": 0.001 * (t + 1),
-            "foot_z_error_m": 0.002 * (v + 1),
-            "foot_z_vel_error_mps": 0.01 * a,
-            "com_error_rms_m": 0.003 + 0.0001 * t,
-            "zmp_error_rms_m": 0.004 + 0.0001 * v,
-            "slip_max_m": 0.0005 * v,
-            "severity": 0.001 * t,
-        }
-    )
-
 
 SPEC = {
     "name": "cluster",
