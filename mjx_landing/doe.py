@@ -65,7 +65,6 @@ import numbers
 import re
 import sys
 import time
-import tomllib
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -75,7 +74,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from mjx_landing.exceptions import InvalidConfig
+from mjx_landing.exceptions import InvalidConfig, read_toml
 
 __all__ = [
     "DEFAULT_CONFIG",
@@ -510,15 +509,7 @@ def load_config(
     p = _resolve_config(path)
     if not p.is_file():
         raise InvalidConfig(f"DOE config {p} does not exist; give the path of a .toml file.")
-    try:
-        with p.open("rb") as f:
-            data = tomllib.load(f)
-    except tomllib.TOMLDecodeError as e:
-        raise InvalidConfig(f"DOE config {p} is not valid TOML ({e}); fix its syntax.") from None
-    except OSError as e:
-        raise InvalidConfig(
-            f"DOE config {p} cannot be read ({e.strerror}); check the path and permissions."
-        ) from None
+    data = read_toml(p, "DOE config")
     data.setdefault("name", re.sub(r"[^A-Za-z0-9_.+-]", "_", p.stem) or "doe")
     return config_from_dict(data, str(p), terrain=terrain, variant=variant)
 

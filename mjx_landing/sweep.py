@@ -72,7 +72,6 @@ import shlex
 import subprocess
 import sys
 import time
-import tomllib
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -83,7 +82,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from mjx_landing.exceptions import InvalidConfig, MjxLandingError
+from mjx_landing.exceptions import InvalidConfig, MjxLandingError, read_toml
 
 __all__ = [
     "ENGINE_VERSION",
@@ -293,15 +292,7 @@ def load_sweep(path: str | Path, overrides: Mapping[str, Any] | None = None) -> 
             f"Sweep file {p} does not exist; give the path of a .toml file or a name in "
             f"{SWEEPS_DIR} (available: {known})."
         )
-    try:
-        with p.open("rb") as f:
-            data = tomllib.load(f)
-    except tomllib.TOMLDecodeError as e:
-        raise InvalidConfig(f"Sweep file {p} is not valid TOML ({e}); fix its syntax.") from None
-    except OSError as e:
-        raise InvalidConfig(
-            f"Sweep file {p} cannot be read ({e.strerror}); check the path and permissions."
-        ) from None
+    data = read_toml(p, "Sweep file")
     data.setdefault("name", p.stem)
     source = str(p)
     if overrides:

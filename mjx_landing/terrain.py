@@ -33,7 +33,6 @@ a positive ``tilt_x`` raises the left (+y) edge like a positive ankle roll.
 from __future__ import annotations
 
 import math
-import tomllib
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,7 +43,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mjx_landing.exceptions import InvalidConfig
+from mjx_landing.exceptions import InvalidConfig, read_toml
 from mjx_landing.model import CONTACT_CORNERS, SIDES, HumanoidParams, build_spec
 
 __all__ = [
@@ -212,17 +211,7 @@ def load_preset(name_or_path: str | Path) -> TerrainPreset:
             f"Terrain preset {s!r} not found: there is no file {path} "
             f"(packaged presets: {known}); give a preset name or the path of a .toml file."
         )
-    try:
-        with path.open("rb") as f:
-            data = tomllib.load(f)
-    except tomllib.TOMLDecodeError as e:
-        raise InvalidConfig(
-            f"Terrain preset file {path} is not valid TOML ({e}); fix its syntax."
-        ) from None
-    except OSError as e:
-        raise InvalidConfig(
-            f"Terrain preset file {path} cannot be read ({e.strerror}); check its permissions."
-        ) from e
+    data = read_toml(path, "Terrain preset file")
     kind = data.get("kind", "tiles")
     if kind not in KINDS:
         raise InvalidConfig(
