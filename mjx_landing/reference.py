@@ -86,15 +86,14 @@ def simulate_mujoco(
     @jax.jit
     def build_fn(rs, row, st):
         refs, st = ctl.walk_refs(w.sp, row, rs, st, vp)
-        return wbc.formulate(w.wcfg, w.idx, rs, refs)[0], refs, st
+        return wbc.build_qp(w.wcfg, w.idx, rs, refs), refs, st
 
     @jax.jit
     def exact_tail_fn(rs, row, st, met, refs, x):
-        # The exact solution of the configured form, mapped back to z = (qdd, beta).
-        z = wbc.formulate(w.wcfg, w.idx, rs, refs)[1](x)
-        tau = wbc.torques(w.idx, w.wcfg, rs, z)[0]
-        full = wbc.build_qp(w.wcfg, w.idx, rs, refs)  # equalities hold in either form
-        primal = jnp.abs(full.A @ z - full.b).max()
+        tau = wbc.torques(w.idx, w.wcfg, rs, x)[0]
+        problem = wbc.build_qp(w.wcfg, w.idx, rs, refs)
+        r_in = jnp.max(jnp.maximum(problem.G @ x - problem.h, 0.0), initial=0.0)
+        primal = jnp.maximum(jnp.abs(problem.A @ x - problem.b).max(), r_in)
         met, ok, sample = finish(met, rs, row, st, refs, tau, primal, jnp.zeros_like(primal))
         return tau, met, ok, sample
 

@@ -140,34 +140,15 @@ def contact_maps(cfg: WBCConfig, rs: RobotState):
     return U, JU
 
 
-class QPBlocks(NamedTuple):
-    """The QP (2) by blocks. z = (qdd, beta); the cost has no qdd-beta cross terms.
-
-    cost 1/2 qdd'P_q qdd + q_q'qdd + 1/2 beta'P_b beta + q_b'beta; equalities
-    E qdd - D beta = f (floating-base rows of (1), then zero stance-foot acceleration);
-    bounds on qdd (joint limits) and on beta (>= 0, or fixed 0); optional G z <= h.
-    """
-
-    P_q: jax.Array  # (nv, nv)
-    q_q: jax.Array  # (nv,)
-    P_b: jax.Array  # (nb, nb)
-    q_b: jax.Array  # (nb,)
-    E: jax.Array  # (6 + 12, nv), stance rows zero for a foot not in stance
-    D: jax.Array  # (6 + 12, nb)
-    f: jax.Array  # (6 + 12,)
-    eq_active: jax.Array  # (6 + 12,) 1 where the row exists
-    lb_q: jax.Array  # (nv,)
-    ub_q: jax.Array
-    lb_b: jax.Array  # (nb,)
-    ub_b: jax.Array
-    G: jax.Array  # (m_in, nv + nb)
-    h: jax.Array  # (m_in,)
-
-
-def qp_blocks(
+def build_qp(
     cfg: WBCConfig, idx: RobotIndex, rs: RobotState, ref: TaskRefs, maps=None
-) -> QPBlocks:
-    """The blocks of the QP (2) for one control tick (`maps`: `contact_maps(cfg, rs)`)."""
+) -> qp_lib.QP:
+    """The QP (2) over z = (qdd, beta) for one control tick (`maps`: `contact_maps`).
+
+    The cost has no qdd-beta cross terms: task rows act on qdd, momentum rows on beta.
+    Equalities E qdd - D beta = f: floating-base rows of (1), then zero stance-foot
+    acceleration (rows of a foot not in stance are zero).
+    """
     nv = rs.qvel.shape[0]
     nb = N_FEET * N_CORNERS * N_EDGES
     dtype = rs.M.dtype
@@ -230,7 +211,6 @@ def qp_blocks(
     D = jnp.concatenate([JU[:6], jnp.zeros((N_FEET * 6, nb), dtype)])
     f_st = s * (-rs.sole_jdot_qdot.reshape(-1) - cfg.stance_kd * rs.sole_vel.reshape(-1))
     f = jnp.concatenate([-rs.h[:6], f_st])
-    eq_active = jnp.concatenate([jnp.ones((6,), dtype), s.astype(dtype)])
 
     # Torque limits: tau = M_q qdd + h_q - (J^T U)_q beta within +-tau_max.
     G, h = jnp.zeros((0, nv + nb), dtype), jnp.zeros((0,), dtype)
@@ -249,48 +229,19 @@ def qp_blocks(
     lo = jnp.minimum(lo, hi)  # keep lb <= ub when a joint is already past its limit
     inf = jnp.asarray(jnp.inf, dtype)
     act = jnp.repeat(ref.corner_active.reshape(-1), N_EDGES)
-    return QPBlocks(
-        P_q=P_q, q_q=q_q, P_b=P_b, q_b=q_b, E=E, D=D, f=f, eq_active=eq_active,
-        lb_q=jnp.full((nv,), -inf).at[jd].set(lo),
-        ub_q=jnp.full((nv,), inf).at[jd].set(hi),
-        lb_b=jnp.zeros((nb,), dtype),
-        ub_b=jnp.where(act > 0, inf, 0.0),
-        G=G, h=h,
-    )  # fmt: skip
-
-
-def _full_qp(k: QPBlocks) -> qp_lib.QP:
-    nv, nb = k.q_q.shape[0], k.q_b.shape[0]
-    zero = jnp.zeros((nv, nb), k.P_q.dtype)
+    lb_q = jnp.full((nv,), -inf).at[jd].set(lo)
+    ub_q = jnp.full((nv,), inf).at[jd].set(hi)
+    zero = jnp.zeros((nv, nb), dtype)
     return qp_lib.QP(
-        P=jnp.block([[k.P_q, zero], [zero.T, k.P_b]]),
-        q=jnp.concatenate([k.q_q, k.q_b]),
-        A=jnp.concatenate([k.E, -k.D], axis=1),
-        b=k.f,
-        G=k.G,
-        h=k.h,
-        lb=jnp.concatenate([k.lb_q, k.lb_b]),
-        ub=jnp.concatenate([k.ub_q, k.ub_b]),
+        P=jnp.block([[P_q, zero], [zero.T, P_b]]),
+        q=jnp.concatenate([q_q, q_b]),
+        A=jnp.concatenate([E, -D], axis=1),
+        b=f,
+        G=G,
+        h=h,
+        lb=jnp.concatenate([lb_q, jnp.zeros((nb,), dtype)]),
+        ub=jnp.concatenate([ub_q, jnp.where(act > 0, inf, 0.0)]),
     )
-
-
-def build_qp(
-    cfg: WBCConfig, idx: RobotIndex, rs: RobotState, ref: TaskRefs, maps=None
-) -> qp_lib.QP:
-    """The full QP (2) over z = (qdd, beta) for one control tick."""
-    return _full_qp(qp_blocks(cfg, idx, rs, ref, maps))
-
-
-def formulate(cfg: WBCConfig, idx: RobotIndex, rs: RobotState, ref: TaskRefs, maps=None):
-    """(QP, recover): the QP the solver gets and recover(x) -> z = (qdd, beta).
-
-    Only the full form exists now; the indirection keeps the call sites independent of
-    it. (A form with qdd eliminated, a 32-variable bound-only QP over beta, was tried:
-    exact in float64, but its reduced Hessian 1e-6 I + O(0.3) cannot hold the 1e-6
-    internal-force curvature in float32, which gave torque errors of 2-9% in double
-    support against 2e-3 for this form.)
-    """
-    return build_qp(cfg, idx, rs, ref, maps), lambda x: x
 
 
 def torques(idx: RobotIndex, cfg: WBCConfig, rs: RobotState, z: jax.Array, maps=None):
@@ -309,8 +260,8 @@ def torques(idx: RobotIndex, cfg: WBCConfig, rs: RobotState, z: jax.Array, maps=
 def cold_solution(
     cfg: WBCConfig, idx: RobotIndex, rs: RobotState, ref: TaskRefs, iterations: int
 ) -> qp_lib.Solution:
-    """A cold solve of this tick's QP (in the configured form), to seed warm starts."""
-    return qp_lib.solve(formulate(cfg, idx, rs, ref)[0], iterations=iterations)
+    """A cold solve of this tick's QP, to seed the warm starts of the following ticks."""
+    return qp_lib.solve(build_qp(cfg, idx, rs, ref), iterations=iterations)
 
 
 def control(
@@ -329,11 +280,11 @@ def control(
     from a zeroed solution, so one bad tick neither poisons the state nor the solver.
     """
     maps = contact_maps(cfg, rs)
-    problem, recover = formulate(cfg, idx, rs, ref, maps)
+    problem = build_qp(cfg, idx, rs, ref, maps)
     sol = qp_lib.solve(problem, iterations=cfg.qp_iterations, warm_start=warm_start)
     ok = jnp.all(jnp.isfinite(sol.x))
     sol = jax.tree_util.tree_map(lambda a: jnp.where(ok, a, jnp.zeros_like(a)), sol)
-    tau, qdd, f = torques(idx, cfg, rs, recover(sol.x), maps)
+    tau, qdd, f = torques(idx, cfg, rs, sol.x, maps)
     if fallback_tau is not None:
         tau = jnp.where(ok, tau, fallback_tau.astype(tau.dtype))
     return QPOutput(tau=tau, qdd=qdd, contact_force=f, solution=sol, ok=ok)

@@ -58,13 +58,12 @@ def _states(setup, n=6, seed=0):
     return out
 
 
-def _problems(setup, rs, row, cfg):
+def _qp(setup, rs, row, cfg):
     w = setup.walker(m=None)
     rs = jax.tree_util.tree_map(jnp.asarray, rs)
     st = ctl.initial_ctrl_state(rs)
     refs, _ = ctl.walk_refs(w.sp, row, rs, st, setup.variant)
-    k = wbc.qp_blocks(cfg, setup.idx, rs, refs)
-    return k, wbc.formulate(cfg, setup.idx, rs, refs)
+    return wbc.build_qp(cfg, setup.idx, rs, refs)
 
 
 def test_float64_solver_matches_qpsolvers_on_controller_qps(setup):
@@ -72,7 +71,7 @@ def test_float64_solver_matches_qpsolvers_on_controller_qps(setup):
     solve = jax.jit(lambda p: qp_lib.solve(p, iterations=qp_lib.FLOAT64_ITERATIONS).x)
     with jax.enable_x64(True):
         for rs, row in _states(setup):
-            _, (problem, _) = _problems(setup, rs, row, cfg)
+            problem = _qp(setup, rs, row, cfg)
             ref = reference_solution(problem).x
             assert relative_error(solve(problem), ref) <= F64_REL
 
@@ -85,7 +84,7 @@ def float32_solutions(setup):
     out = []
     for rs, row in _states(setup, n=8, seed=1):
         rs32 = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float32), rs)
-        _, (problem, _) = _problems(setup, rs32, row, cfg)
+        problem = _qp(setup, rs32, row, cfg)
         out.append((rs32, problem, np.asarray(solve(problem)), reference_solution(problem).x))
     return out
 
@@ -109,13 +108,13 @@ def test_float32_torques_match_exact_qp_torques(setup, float32_solutions):
 def test_joint_limits_as_bounds_and_optional_torque_rows(setup):
     rs, row = _states(setup, n=2)[1]
     rs = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float32), rs)
-    k, (problem, _) = _problems(setup, rs, row, wbc.WBCConfig())
+    problem = _qp(setup, rs, row, wbc.WBCConfig())
     assert problem.P.shape == (60, 60) and problem.A.shape == (18, 60)
     assert np.isfinite(np.asarray(problem.lb[6:28])).all()  # hinge accelerations bounded
     assert problem.G.shape[0] == 0
-    # no cost couples qdd and beta (what makes the blocks a faithful split)
+    # no cost couples qdd and beta (task rows act on qdd, momentum rows on beta)
     assert np.abs(np.asarray(problem.P[:28, 28:])).max() == 0.0
-    _, (with_tau, _) = _problems(setup, rs, row, wbc.WBCConfig(torque_limits_in_qp=True))
+    with_tau = _qp(setup, rs, row, wbc.WBCConfig(torque_limits_in_qp=True))
     assert with_tau.G.shape == (44, 60)
 
 
