@@ -195,7 +195,8 @@ def walk_refs(
     swinging = jnp.stack([row.swing_foot == k for k in range(N_FEET)])
     rolling = ~swinging & (row.roll_phase < 1.0) & hs
 
-    # HAC: admittance state from the sensed wrench, in late swing and heel roll.
+    # HAC: admittance state from the sensed wrench in late swing, held through the heel
+    # roll (see hac.py).
     f, t = foot_wrench_world(rs, sp.ft_sign)
     moment = t + jnp.cross(rs.ft_pos - rs.sole_pos, f)  # about the sole centre
     contact = f[:, 2] > sp.ft_threshold
@@ -205,6 +206,7 @@ def walk_refs(
         st.hac,
         contact=contact,
         window=window,
+        hold=rolling,
         reset=lift,
         sole_pos=rs.sole_pos,
         sole_rot=rs.sole_rot,
@@ -302,22 +304,32 @@ def zmp_from_wrenches(
     """ZMP (2,) on the plane z = z0 from per-foot forces f, moments t about points p.
 
     Moment balance about the ZMP (eq. 5 without the inertial side): the horizontal
-    moment of all contact wrenches vanishes there. Feet carrying less than fz_min N are
-    ignored; with no load at all the result is the mean of p. `foot` = (mass, com (2, 3)):
-    the ankle sensor does not see the foot's own weight, which the ground also carries
-    at the foot's centre of mass; leaving it out biases the ZMP away from the foot centre
-    by up to m g d / F (about 4 mm here at a heel edge).
+    moment of all ground reaction wrenches vanishes there. Feet whose ground force is
+    under fz_min N are ignored; with no load at all the result is the mean of p.
+
+    `foot` = (mass, com (2, 3), acc (2, 3), angmom_rate (2, 3)) compensates what the
+    ankle sensor cannot see because it sits above the foot: the ground force is the
+    sensor's plus mass * acc at the foot's centre of mass (acc = acceleration minus
+    gravity, so standing still it is the foot's weight), and the ground moment gains the
+    foot's angular momentum rate. The weight alone biases the ZMP by up to m g d / F
+    (about 4 mm at a heel edge); the inertial force matters at touchdown, when the foot
+    stops in a few milliseconds (m a of tens of newtons against a sensor force of the
+    same size) and when an unloaded foot is flung up: without it the sensor ZMP leaves
+    the support polygon at every heel strike while the contact forces' centre of
+    pressure does not (benchmarks/zmp_audit.py).
     """
+    if foot is not None:
+        mass, com, acc, ldot = foot
+        fg = mass * acc  # (2, 3) the foot's own share of the ground force
+        # The compensation is a wrench about the foot's centre of mass: its force at com
+        # and a pure moment ldot; written as moments about p for the sum below.
+        f = f + fg
+        t = t + ldot + jnp.cross(com - p, fg)
     load = (f[:, 2] > fz_min).astype(f.dtype)
     h = p[:, 2] - z0
     num_x = ((-t[:, 1] - h * f[:, 0] + p[:, 0] * f[:, 2]) * load).sum()
     num_y = ((t[:, 0] - h * f[:, 1] + p[:, 1] * f[:, 2]) * load).sum()
     fz = (f[:, 2] * load).sum()
-    if foot is not None:
-        w = foot[0] * 9.81 * load
-        num_x = num_x + (w * foot[1][:, 0]).sum()
-        num_y = num_y + (w * foot[1][:, 1]).sum()
-        fz = fz + w.sum()
     ok = fz > fz_min
     safe = jnp.where(ok, fz, 1.0)
     mean = p[:, :2].mean(axis=0)

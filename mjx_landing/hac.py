@@ -10,9 +10,18 @@ swing-foot reference of (4) is modified, x_d* = x_d + x_l + x_s (eq. 11):
   contact, with zero velocity, so the foot does not slide towards the original target.
 
 Without contact the reference is the original task (the adjustment is zero). Both are
-re-initialized at every lift-off. {C} is the foot's heading at contact with a vertical
-z axis; tiles tilt by at most a few degrees, and the roll/pitch admittance takes up the
-rest.
+re-initialized at every lift-off.
+
+Heel strike: the admittance integrates only while a contact is unexpected, i.e. in late
+swing up to the planned touchdown. Through the planned heel roll that follows, it holds
+the adjustment it reached (no integration, zero rates): the load the heel then takes is
+the planned weight transfer, not a disturbance. Integrating through the roll made the
+reference yield to body weight (e = lambda / K_d, about 1 cm), and the hand-over to
+stance at the end of the roll then slammed the foot down: 2000 N peaks against 600 N
+without HAC in the first Table II runs (reports/figures/fig6_gain_sets.png).
+
+{C} is the foot's heading at contact with a vertical z axis; tiles tilt by at most a few
+degrees, and the roll/pitch admittance takes up the rest.
 """
 
 from __future__ import annotations
@@ -69,6 +78,7 @@ def update(
     contact: jax.Array,
     window: jax.Array,
     reset: jax.Array,
+    hold: jax.Array | None = None,
     sole_pos: jax.Array,
     sole_rot: jax.Array,
     force: jax.Array,
@@ -78,9 +88,10 @@ def update(
     """Advance the admittance (13) by one control period.
 
     contact (2,) bool: the sensor reports contact now; window (2,) bool: the foot is in
-    a phase where HAC acts (late swing, heel roll); reset (2,) bool: lift-off, state
-    re-initialized. force, moment (2, 3): ground reaction on each foot in world frame,
-    the moment about the sole centre.
+    a phase where HAC acts (late swing, heel roll); hold (2,) bool, inside the window:
+    keep the adjustment without integrating (the planned heel roll; None = never);
+    reset (2,) bool: lift-off, state re-initialized. force, moment (2, 3): ground
+    reaction on each foot in world frame, the moment about the sole centre.
     """
     dtype = st.e.dtype
     yaw = jnp.arctan2(sole_rot[:, 1, 0], sole_rot[:, 0, 0])
@@ -93,8 +104,9 @@ def update(
     m_c = jnp.einsum("kji,kj->ki", Rc, moment)
     lam = jnp.stack([f_c[:, 2], m_c[:, 0], m_c[:, 1]], axis=1)  # P_l^T lambda_C
     e_ddot = (lam - gains.b * st.e_dot - gains.k * st.e) / gains.m  # eq. (13)
-    e_ddot = jnp.where(active[:, None], e_ddot, 0.0)
-    e_dot = st.e_dot + dt * e_ddot
+    integrate = active if hold is None else active & ~hold
+    e_ddot = jnp.where(integrate[:, None], e_ddot, 0.0)
+    e_dot = jnp.where(integrate[:, None], st.e_dot + dt * e_ddot, 0.0)
     e = st.e + dt * e_dot
     keep = (active & ~reset)[:, None]
     zero = jnp.zeros_like(e)

@@ -163,6 +163,11 @@ class RobotState(NamedTuple):
     floor_contact: jax.Array  # () bool, a non-foot geom touches the ground
     corner_contact: jax.Array  # (2, 4) bool, the contact sphere penetrates the ground
     foot_com: jax.Array  # (2, 3) m, centre of mass of each foot body (below the sensor)
+    # (2, 3) m/s^2, world frame: acceleration minus gravity of each foot's centre of mass
+    # (what an accelerometer there reads), and (2, 3) N m, the rate of the foot's angular
+    # momentum about it; from the last physics step, like the force/torque readings.
+    foot_acc: jax.Array
+    foot_angmom_rate: jax.Array
 
 
 def _point_jac(m: mjx.Model, d: mjx.Data, point: jax.Array, body: int):
@@ -242,6 +247,7 @@ def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex) -> RobotState:
     trunk_jac = jnp.stack(tj)
     sd = d.sensordata
     fa, ta = idx.ft_force_adr, idx.ft_torque_adr
+    foot_acc, foot_ldot = _foot_dynamics_mjx(m, d, idx)
     return RobotState(
         time=d.time,
         qpos=d.qpos,
@@ -269,7 +275,32 @@ def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex) -> RobotState:
         floor_contact=_non_foot_contact_mjx(idx, d),
         corner_contact=_corner_contact_mjx(idx, d),
         foot_com=d.xipos[jnp.array(idx.foot_body)],
+        foot_acc=foot_acc,
+        foot_angmom_rate=foot_ldot,
     )
+
+
+def _foot_dynamics_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex):
+    """Each foot's centre-of-mass acceleration minus gravity and angular momentum rate.
+
+    From `cacc` (spatial acceleration at the tree's subtree CoM, gravity included as a
+    base acceleration, as MuJoCo's accelerometer reads it), which the acceleration stage
+    of the last physics step left behind with the force/torque readings. The foot lies
+    below the ankle sensor, so the ground carries its weight *and* its inertial force;
+    at an impact the latter is tens of newtons (see `controller.zmp_from_wrenches`).
+    """
+    b = jnp.asarray(idx.foot_body)
+    cacc = d._impl.cacc[b]
+    cvel = d.cvel[b]
+    diff = d.xipos[b] - d.subtree_com[jnp.asarray(m.body_rootid)[b]]
+    w = cvel[:, :3]
+    v = cvel[:, 3:] - jnp.cross(diff, w)
+    acc = cacc[:, 3:] - jnp.cross(diff, cacc[:, :3]) + jnp.cross(w, v)
+    R = d.ximat[b].reshape(N_FEET, 3, 3)
+    inertia = jnp.asarray(m.body_inertia)[b]  # principal moments, in ximat's axes
+    Iw = jnp.einsum("kij,kj,klj->kil", R, inertia, R)  # world-frame inertia
+    ldot = jnp.einsum("kij,kj->ki", Iw, cacc[:, :3]) + jnp.cross(w, jnp.einsum("kij,kj->ki", Iw, w))
+    return acc, ldot
 
 
 def measure_mujoco(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> RobotState:
@@ -347,4 +378,23 @@ def measure_mujoco(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> Robo
         floor_contact=np.bool_(floor_contact),
         corner_contact=corner_contact,
         foot_com=d.xipos[list(idx.foot_body)].copy(),
+        foot_acc=np.stack([_object_acc(m, d, b)[3:] for b in idx.foot_body]),
+        foot_angmom_rate=np.stack([_foot_ldot(m, d, b) for b in idx.foot_body]),
     )
+
+
+def _object_acc(m: mujoco.MjModel, d: mujoco.MjData, body: int) -> np.ndarray:
+    """[angular; linear] acceleration of `body`'s centre of mass, world frame, gravity
+    included as MuJoCo's accelerometer has it (from `d.cacc`, last acceleration stage)."""
+    res = np.zeros(6)
+    mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_BODY, body, res, 0)
+    return res
+
+
+def _foot_ldot(m: mujoco.MjModel, d: mujoco.MjData, body: int) -> np.ndarray:
+    R = d.ximat[body].reshape(3, 3)
+    Iw = R @ np.diag(m.body_inertia[body]) @ R.T
+    res = np.zeros(6)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body, res, 0)
+    w = res[:3]
+    return Iw @ _object_acc(m, d, body)[:3] + np.cross(w, Iw @ w)

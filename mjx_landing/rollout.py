@@ -222,7 +222,7 @@ class Monitor:
         f, t = ctl.foot_wrench_world(rs, rcfg.ft_sign)
         contact = f[:, 2] > rcfg.ft_threshold
         z0 = jnp.min(rs.corner_pos[..., 2])
-        foot = (self.idx.foot_mass, rs.foot_com)
+        foot = (self.idx.foot_mass, rs.foot_com, rs.foot_acc, rs.foot_angmom_rate)
         zmp = ctl.zmp_from_wrenches(f, t, rs.ft_pos, z0, rcfg.ft_threshold, foot=foot)
         aw = ok.astype(dtype)
         zw = aw * contact.any().astype(dtype)

@@ -13,7 +13,9 @@ from mjx_landing.exceptions import InvalidConfig
 DT = 0.001
 
 
-def _update(gains, st, contact, window=(True, True), reset=(False, False), f=None, mom=None):
+def _update(
+    gains, st, contact, window=(True, True), reset=(False, False), f=None, mom=None, hold=None
+):
     f = jnp.zeros((2, 3)) if f is None else jnp.asarray(f)
     mom = jnp.zeros((2, 3)) if mom is None else jnp.asarray(mom)
     return hac.update(
@@ -22,6 +24,7 @@ def _update(gains, st, contact, window=(True, True), reset=(False, False), f=Non
         contact=jnp.asarray(contact),
         window=jnp.asarray(window),
         reset=jnp.asarray(reset),
+        hold=None if hold is None else jnp.asarray(hold),
         sole_pos=jnp.array([[0.3, 0.09, 0.01], [0.0, -0.09, 0.0]]),
         sole_rot=jnp.stack([jnp.eye(3), jnp.eye(3)]),
         force=f,
@@ -129,3 +132,21 @@ def test_lift_off_reinitializes():
     st = _update(g, st, contact=(True, True), reset=(True, False), f=[[0, 0, 300.0]] * 2)
     assert not bool(st.active[0]) and float(st.e[0, 0]) == 0.0
     assert bool(st.active[1]) and float(st.e[1, 0]) > 0
+
+
+def test_heel_roll_holds_the_adjustment():
+    """Through the planned heel roll (hold) the admittance keeps the adjustment it had at
+    touchdown with zero rates, whatever the load; the other foot keeps integrating."""
+    g = _gains()
+    st = hac.init_state()
+    f = [[0, 0, 300.0]] * 2
+    for _ in range(30):
+        st = _update(g, st, contact=(True, True), f=f)
+    e0 = np.asarray(st.e)
+    assert e0[0, 0] > 0 and e0[1, 0] > 0
+    for _ in range(50):
+        st = _update(g, st, contact=(True, True), f=[[0, 0, 700.0]] * 2, hold=(True, False))
+    np.testing.assert_array_equal(np.asarray(st.e)[0], e0[0])
+    assert np.all(np.asarray(st.e_dot)[0] == 0) and np.all(np.asarray(st.e_ddot)[0] == 0)
+    assert bool(st.active[0])
+    assert np.asarray(st.e)[1, 0] > e0[1, 0]  # not held: it keeps yielding

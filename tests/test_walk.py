@@ -56,6 +56,7 @@ def test_split_step_equals_mjx_step_and_measure_matches_mujoco(m_c, idx):
     m = mjx.put_model(m_c)
     d_c = _perturbed(m_c)
     d_c.ctrl[:] = np.random.default_rng(1).normal(0, 20, m_c.nu)
+    mujoco.mj_forward(m_c, d_c)  # accelerations (cacc, sensors) of this ctrl on both paths
     dx = mjx.put_data(m_c, d_c)
 
     @jax.jit
