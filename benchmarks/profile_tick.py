@@ -49,6 +49,11 @@ def main(argv=None):
     ap.add_argument("--reps", type=int, default=20)
     ap.add_argument("--terrain", default="exp2", help="terrain preset, or 'flat'")
     ap.add_argument("--qp-iterations", type=int, default=None)
+    ap.add_argument("--solver-iterations", type=int, default=None, help="MJX Newton iterations")
+    ap.add_argument("--ls-iterations", type=int, default=None, help="MJX line-search iterations")
+    ap.add_argument(
+        "--parts", default="all", help="comma-separated prefixes of the parts to time, or 'all'"
+    )
     args = ap.parse_args(argv)
 
     kw = {}
@@ -58,16 +63,22 @@ def main(argv=None):
     base = WalkSetup.create("HS", 10, hac=True, **kw)
     if args.terrain == "flat":
         setup = base
-        mx = mjx.put_model(setup.m_c)
-        mb, m_axis = mx, None
+        m_axis = None
     else:
         preset = terrain_lib.load_preset(args.terrain)
         m_c, layout, ids = terrain_lib.build_terrain_model(
             preset, base.plan.footstep_pos, base.plan.footstep_foot
         )
         setup = WalkSetup.create("HS", 10, hac=True, m_c=m_c, **kw)
-        mx = mjx.put_model(m_c)
         samples = terrain_lib.sample_batch(preset, layout, 0, np.arange(B))
+    if args.solver_iterations:
+        setup.m_c.opt.iterations = args.solver_iterations
+    if args.ls_iterations:
+        setup.m_c.opt.ls_iterations = args.ls_iterations
+    mx = mjx.put_model(setup.m_c)
+    if args.terrain == "flat":
+        mb = mx
+    else:
         mb, m_axis = terrain_lib.batch_model(mx, ids, samples)
     w = setup.walker(mx)
     d0 = setup.initial_batch()
@@ -132,9 +143,17 @@ def main(argv=None):
         ("wbc.control (build+solve+tau)", vm(control, 3), (mb, rs, refs, st)),
         ("whole tick", vm(full_tick, 4), (mb, d, st, met, vpb)),
     ]
-    print(f"device {jax.devices()[0].device_kind}, batch {B}, terrain {args.terrain}")
+    opt = setup.m_c.opt
+    print(
+        f"device {jax.devices()[0].device_kind}, batch {B}, terrain {args.terrain}, "
+        f"QP iterations {w.wcfg.qp_iterations}, MJX iterations {opt.iterations}/"
+        f"{opt.ls_iterations} (Newton/line search)"
+    )
     base = None
+    want = None if args.parts == "all" else tuple(args.parts.split(","))
     for name, fn, a in parts:
+        if want is not None and not name.startswith(want):
+            continue
         s = _median_s(fn, *a, reps=args.reps)
         base = base or s
         print(f"{name:34s} {1e3 * s:9.2f} ms/call  {s / base:5.2f}x physics", flush=True)

@@ -60,7 +60,7 @@ class WBCConfig:
     w_reg_qdd: float = 1e-4
     w_reg_beta: float = 1e-6  # beta in N
     joint_limit_horizon: float = 0.05  # s, joint limits as acceleration bounds
-    qp_iterations: int = 8  # interior-point iterations per tick, warm-started (qp.py)
+    qp_iterations: int = 5  # interior-point iterations per tick, warm-started (qp.py)
     # The paper and the walking issue clip the torque of (3) to the actuator limits; as
     # 2 nu = 44 inequality rows in the QP they roughly halve the solver's speed (Schur
     # complement of 62 instead of 18 rows), so they are off by default.
