@@ -20,7 +20,7 @@ import numpy as np
 from mjx_landing import controller as ctl
 from mjx_landing import qp as qp_lib
 from mjx_landing import rollout, wbc
-from mjx_landing.robot import measure_mujoco
+from mjx_landing.robot import corner_contact_mujoco, measure_mujoco
 
 
 def _exact_solve(problem: qp_lib.QP) -> np.ndarray:
@@ -101,8 +101,12 @@ def simulate_mujoco(
         return ctl.Schedule(*[a[i] for a in schedule])
 
     def state():
+        # the last step's contacts (what the sensors saw), as in rollout.make_tick
+        cc, cp = corner_contact_mujoco(w.idx, d, np.zeros(w.idx.corner_geom.shape + (3,)))
         mujoco.mj_step1(m_c, d)
-        return measure_mujoco(m_c, d, w.idx)
+        rs = measure_mujoco(m_c, d, w.idx)
+        cp = np.where(cc[..., None], cp, rs.corner_pos)
+        return rs._replace(corner_contact=cc, corner_contact_pos=cp)
 
     schedule = ctl.Schedule(*[np.asarray(a) for a in schedule])
     rs = state()

@@ -162,6 +162,10 @@ class RobotState(NamedTuple):
     ft_rot: jax.Array  # (2, 3, 3) sensor site frames
     floor_contact: jax.Array  # () bool, a non-foot geom touches the ground
     corner_contact: jax.Array  # (2, 4) bool, the contact sphere penetrates the ground
+    # (2, 4, 3) m, where it touches (mean of its contacts' points; corner_pos if none):
+    # the support polygon's vertices. Not the sphere bottom along the sole normal, which
+    # is r sin(pitch) off the real contact point when the sole is pitched (heel roll).
+    corner_contact_pos: jax.Array
     foot_com: jax.Array  # (2, 3) m, centre of mass of each foot body (below the sensor)
     # (2, 3) m/s^2, world frame: acceleration minus gravity of each foot's centre of mass
     # (what an accelerometer there reads), and (2, 3) N m, the rate of the foot's angular
@@ -195,6 +199,25 @@ def _non_foot_contact_mjx(idx: RobotIndex, d: mjx.Data) -> jax.Array:
 # inside the (zero) margin while MJX lists every candidate pair, so any positive
 # threshold would make the two paths disagree.
 CORNER_CONTACT_DIST = 0.0
+
+
+def corner_contact_mjx(idx: RobotIndex, d: mjx.Data, corner_pos: jax.Array):
+    """((2, 4) bool, (2, 4, 3) contact points) of the sole spheres in d's contact list.
+
+    Called on the data a physics step returned, it gives the contacts of that step's
+    forward pass: the ones its force/torque readings saw (see `rollout.make_tick`).
+    `corner_pos` stands in for the point of a sphere that touches nothing.
+    """
+    c = d._impl.contact
+    g = jnp.asarray(idx.corner_geom).reshape(-1)
+    near = c.dist < CORNER_CONTACT_DIST
+    hit = ((c.geom1[None, :] == g[:, None]) | (c.geom2[None, :] == g[:, None])) & near[None]
+    n = hit.sum(axis=1)
+    mean = (hit[..., None] * c.pos[None]).sum(axis=1) / jnp.maximum(n, 1)[:, None]
+    fallback = corner_pos.reshape(-1, 3)
+    pos = jnp.where((n > 0)[:, None], mean, fallback)
+    shape = idx.corner_geom.shape
+    return (n > 0).reshape(shape), pos.reshape(shape + (3,))
 
 
 def _corner_contact_mjx(idx: RobotIndex, d: mjx.Data) -> jax.Array:
@@ -274,6 +297,7 @@ def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex) -> RobotState:
         ft_rot=d.site_xmat[jnp.array(idx.ft_site)].reshape(N_FEET, 3, 3),
         floor_contact=_non_foot_contact_mjx(idx, d),
         corner_contact=_corner_contact_mjx(idx, d),
+        corner_contact_pos=corner_contact_mjx(idx, d, jnp.stack(corners))[1],
         foot_com=d.xipos[jnp.array(idx.foot_body)],
         foot_acc=foot_acc,
         foot_angmom_rate=foot_ldot,
@@ -347,10 +371,7 @@ def measure_mujoco(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> Robo
     g1, g2, dist = con.geom1[:n], con.geom2[:n], con.dist[:n]
     body = np.isin(g1, idx.body_geoms) | np.isin(g2, idx.body_geoms)
     floor_contact = bool(np.any(body & (dist < 0)))
-    cg = idx.corner_geom.reshape(-1)
-    hit = (g1[None, :] == cg[:, None]) | (g2[None, :] == cg[:, None])
-    corner_contact = (hit & (dist < CORNER_CONTACT_DIST)[None]).any(axis=1)
-    corner_contact = corner_contact.reshape(idx.corner_geom.shape)
+    corner_contact, corner_contact_pos = corner_contact_mujoco(idx, d, np.stack(corners))
     return RobotState(
         time=np.float64(d.time),
         qpos=d.qpos.copy(),
@@ -377,10 +398,26 @@ def measure_mujoco(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> Robo
         ft_rot=d.site_xmat[list(idx.ft_site)].reshape(N_FEET, 3, 3).copy(),
         floor_contact=np.bool_(floor_contact),
         corner_contact=corner_contact,
+        corner_contact_pos=corner_contact_pos,
         foot_com=d.xipos[list(idx.foot_body)].copy(),
         foot_acc=np.stack([_object_acc(m, d, b)[3:] for b in idx.foot_body]),
         foot_angmom_rate=np.stack([_foot_ldot(m, d, b) for b in idx.foot_body]),
     )
+
+
+def corner_contact_mujoco(idx: RobotIndex, d: mujoco.MjData, corner_pos: np.ndarray):
+    """`corner_contact_mjx` on MuJoCo C data."""
+    con, n = d.contact, d.ncon
+    g1, g2, dist, pts = con.geom1[:n], con.geom2[:n], con.dist[:n], con.pos[:n]
+    cg = idx.corner_geom.reshape(-1)
+    hit = ((g1[None, :] == cg[:, None]) | (g2[None, :] == cg[:, None])) & (
+        dist < CORNER_CONTACT_DIST
+    )[None]
+    k = hit.sum(axis=1)
+    mean = (hit[..., None] * pts[None]).sum(axis=1) / np.maximum(k, 1)[:, None]
+    pos = np.where((k > 0)[:, None], mean, corner_pos.reshape(-1, 3))
+    shape = idx.corner_geom.shape
+    return (k > 0).reshape(shape), pos.reshape(shape + (3,))
 
 
 def _object_acc(m: mujoco.MjModel, d: mujoco.MjData, body: int) -> np.ndarray:

@@ -23,7 +23,7 @@ from mujoco import mjx
 
 from mjx_landing import controller as ctl
 from mjx_landing import wbc
-from mjx_landing.robot import RobotIndex, measure_mjx
+from mjx_landing.robot import RobotIndex, corner_contact_mjx, measure_mjx
 
 COLD_ITERATIONS = 30  # QP iterations of the cold solve that seeds the first warm start
 
@@ -221,7 +221,14 @@ class Monitor:
         ok = alive & ~new_fail
         f, t = ctl.foot_wrench_world(rs, rcfg.ft_sign)
         contact = f[:, 2] > rcfg.ft_threshold
-        z0 = jnp.min(rs.corner_pos[..., 2])
+        # The ZMP's plane: the ground where the soles touch it (tangential forces make the
+        # ZMP depend on this height; a sphere bottom along a pitched sole is below it).
+        cz = rs.corner_contact_pos[..., 2]
+        z0 = jnp.where(
+            rs.corner_contact.any(),
+            jnp.min(jnp.where(rs.corner_contact, cz, jnp.inf)),
+            jnp.min(rs.corner_pos[..., 2]),
+        )
         foot = (self.idx.foot_mass, rs.foot_com, rs.foot_acc, rs.foot_angmom_rate)
         zmp = ctl.zmp_from_wrenches(f, t, rs.ft_pos, z0, rcfg.ft_threshold, foot=foot)
         aw = ok.astype(dtype)
@@ -229,7 +236,7 @@ class Monitor:
         com_e = row.com_pos[:2] - rs.com[:2]
         zmp_e = row.zmp - zmp
         # Support polygon: the sole corners that really touch the ground.
-        pts = rs.corner_pos[..., :2].reshape(-1, 2)
+        pts = rs.corner_contact_pos[..., :2].reshape(-1, 2)
         out_d = _support_distance(pts, rs.corner_contact.reshape(-1), zmp)
         # Landing bookkeeping per swing slot.
         foot_of = lambda s: self.swing_foot_id[jnp.maximum(s, 0)]  # noqa: E731
@@ -293,8 +300,13 @@ def make_tick(m: mjx.Model, w: Walker):  # noqa: D103
 
     def tick(carry, row: ctl.Schedule):
         d, st, met, vp = carry
+        # The sensors' ZMP belongs to the last physics step (MuJoCo computes force/torque
+        # in its acceleration stage), so the support polygon it is judged against is that
+        # step's contact set, read before pre_control runs collision for the new state.
         d1 = pre_control(m, d)
         rs = measure_mjx(m, d1, w.idx)
+        cc, cp = corner_contact_mjx(w.idx, d, rs.corner_pos)
+        rs = rs._replace(corner_contact=cc, corner_contact_pos=cp)
         refs, st = ctl.walk_refs(w.sp, row, rs, st, vp)
         out = wbc.control(w.wcfg, w.idx, rs, refs, warm_start=st.warm, fallback_tau=st.tau)
         d2 = post_control(m, d1.replace(ctrl=out.tau.astype(d.qpos.dtype)))
