@@ -12,6 +12,11 @@ MuJoCo C (`mj_forward` with the logged torque) to get, per tick:
 - the time since the last touchdown of either foot.
 Writes `zmp_audit.json` (counts, maxima, where in the gait the outside ticks fall) and
 `zmp_audit.png`.
+
+The `ft_zmp_outside_*` counts judge the sensor ZMP against the replayed state's polygon
+(sphere bottoms of the corners touching at the logged state), which is 0.5 ms newer than
+the sensor reading; `rollout_metric_*` is the rollout's own rule (the contact set and
+points of the physics step the sensors saw, see `rollout.make_tick`).
 """
 
 from __future__ import annotations
