@@ -199,10 +199,12 @@ def _run_sweep_cmd(spec, out, args, title: str, cluster) -> int:
     n_local = len(jax.local_devices())
     who = f", worker {pid} of {n}" if n > 1 else ""
     print(f"device: {_device_kind()} ({n_local} local device(s){who})", flush=True)
-    runner = experiment.ChunkRunner(spec.chunk_size)
-    if runner.compiled_batch_size != spec.chunk_size:
+    # Compile for the largest chunk only: one terrain per experiment needs 4, not 64.
+    biggest = sweep.largest_chunk(spec)
+    runner = experiment.ChunkRunner(biggest)
+    if runner.compiled_batch_size != biggest:
         print(
-            f"note: chunks of {spec.chunk_size} are padded to {runner.compiled_batch_size} "
+            f"note: chunks of {biggest} are padded to {runner.compiled_batch_size} "
             f"rollouts (a multiple of the {n_local} devices); a chunk size that is a multiple "
             "avoids the waste.",
             flush=True,

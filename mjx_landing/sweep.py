@@ -607,6 +607,12 @@ def chunk_bounds(jobs: pd.DataFrame) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
 
 
+def largest_chunk(spec: SweepSpec) -> int:
+    """Rows in the largest chunk: the batch a runner needs (at most ``spec.chunk_size``;
+    fewer when an experiment has fewer rollouts, e.g. one terrain on a CPU)."""
+    return max((b - a for a, b in chunk_bounds(expand(spec))), default=1)
+
+
 # --------------------------------------------------------------------------- files
 
 

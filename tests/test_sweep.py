@@ -177,6 +177,14 @@ def test_expand_trial_blocks_follow_chunk_size():
     assert jobs.groupby("chunk").size().tolist() == [4, 4, 2] * 2
 
 
+def test_largest_chunk_is_what_a_runner_compiles():
+    """One terrain per experiment: the runner needs a batch of the 4 variants, not 64."""
+    one = sweep.load_sweep("table2", overrides={"terrains": 1})
+    assert one.chunk_size == 64 and sweep.largest_chunk(one) == 4
+    many = sweep.load_sweep("table2", overrides={"terrains": 100})
+    assert sweep.largest_chunk(many) == 64
+
+
 # --------------------------------------------------------------------------- run + resume
 
 
