@@ -220,14 +220,6 @@ def corner_contact_mjx(idx: RobotIndex, d: mjx.Data, corner_pos: jax.Array):
     return (n > 0).reshape(shape), pos.reshape(shape + (3,))
 
 
-def _corner_contact_mjx(idx: RobotIndex, d: mjx.Data) -> jax.Array:
-    c = d.contact
-    g = jnp.asarray(idx.corner_geom).reshape(-1)
-    near = c.dist < CORNER_CONTACT_DIST
-    hit = ((c.geom1[None, :] == g[:, None]) | (c.geom2[None, :] == g[:, None])) & near[None]
-    return hit.any(axis=1).reshape(idx.corner_geom.shape)
-
-
 def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex) -> RobotState:
     """RobotState from MJX data after `fwd_position` and `fwd_velocity` (inside jit).
 
@@ -271,6 +263,7 @@ def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex) -> RobotState:
     sd = d.sensordata
     fa, ta = idx.ft_force_adr, idx.ft_torque_adr
     foot_acc, foot_ldot = _foot_dynamics_mjx(m, d, idx)
+    corner_contact, corner_contact_pos = corner_contact_mjx(idx, d, jnp.stack(corners))
     return RobotState(
         time=d.time,
         qpos=d.qpos,
@@ -296,8 +289,8 @@ def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex) -> RobotState:
         ft_pos=d.site_xpos[jnp.array(idx.ft_site)],
         ft_rot=d.site_xmat[jnp.array(idx.ft_site)].reshape(N_FEET, 3, 3),
         floor_contact=_non_foot_contact_mjx(idx, d),
-        corner_contact=_corner_contact_mjx(idx, d),
-        corner_contact_pos=corner_contact_mjx(idx, d, jnp.stack(corners))[1],
+        corner_contact=corner_contact,
+        corner_contact_pos=corner_contact_pos,
         foot_com=d.xipos[jnp.array(idx.foot_body)],
         foot_acc=foot_acc,
         foot_angmom_rate=foot_ldot,
@@ -372,6 +365,7 @@ def measure_mujoco(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> Robo
     body = np.isin(g1, idx.body_geoms) | np.isin(g2, idx.body_geoms)
     floor_contact = bool(np.any(body & (dist < 0)))
     corner_contact, corner_contact_pos = corner_contact_mujoco(idx, d, np.stack(corners))
+    foot_dyn = np.stack([_foot_dynamics_mujoco(m, d, b) for b in idx.foot_body])
     return RobotState(
         time=np.float64(d.time),
         qpos=d.qpos.copy(),
@@ -400,8 +394,8 @@ def measure_mujoco(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> Robo
         corner_contact=corner_contact,
         corner_contact_pos=corner_contact_pos,
         foot_com=d.xipos[list(idx.foot_body)].copy(),
-        foot_acc=np.stack([_object_acc(m, d, b)[3:] for b in idx.foot_body]),
-        foot_angmom_rate=np.stack([_foot_ldot(m, d, b) for b in idx.foot_body]),
+        foot_acc=foot_dyn[:, 0],
+        foot_angmom_rate=foot_dyn[:, 1],
     )
 
 
@@ -420,18 +414,14 @@ def corner_contact_mujoco(idx: RobotIndex, d: mujoco.MjData, corner_pos: np.ndar
     return (k > 0).reshape(shape), pos.reshape(shape + (3,))
 
 
-def _object_acc(m: mujoco.MjModel, d: mujoco.MjData, body: int) -> np.ndarray:
-    """[angular; linear] acceleration of `body`'s centre of mass, world frame, gravity
-    included as MuJoCo's accelerometer has it (from `d.cacc`, last acceleration stage)."""
-    res = np.zeros(6)
-    mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_BODY, body, res, 0)
-    return res
-
-
-def _foot_ldot(m: mujoco.MjModel, d: mujoco.MjData, body: int) -> np.ndarray:
+def _foot_dynamics_mujoco(m: mujoco.MjModel, d: mujoco.MjData, body: int) -> np.ndarray:
+    """`_foot_dynamics_mjx` for one body on MuJoCo C data: (2, 3) rows acceleration minus
+    gravity of its centre of mass and its angular momentum rate, world frame (from
+    `d.cacc`, the last acceleration stage, as MuJoCo's accelerometer reads it)."""
+    acc, vel = np.zeros(6), np.zeros(6)
+    mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_BODY, body, acc, 0)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body, vel, 0)
     R = d.ximat[body].reshape(3, 3)
     Iw = R @ np.diag(m.body_inertia[body]) @ R.T
-    res = np.zeros(6)
-    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body, res, 0)
-    w = res[:3]
-    return Iw @ _object_acc(m, d, body)[:3] + np.cross(w, Iw @ w)
+    w = vel[:3]
+    return np.stack([acc[3:], Iw @ acc[:3] + np.cross(w, Iw @ w)])
