@@ -130,8 +130,10 @@ def main(argv=None):
         lambda a: jnp.broadcast_to(jnp.asarray(a, jnp.float32), (B,) + jnp.shape(a)), vp
     )
 
-    def full_tick(m, d, st, met, vp):
-        return rollout.make_tick(m, w)((d, st, met, vp), row)[0]
+    phys = vm(rollout.split_initial, 1)(mb, d)
+
+    def full_tick(m, phys, st, met, vp):
+        return rollout.make_tick(m, w)((phys, st, met, vp), row)[0]
 
     parts = [
         ("physics: 2 x mjx.step", vm(physics, 1), (mb, d)),
@@ -141,7 +143,7 @@ def main(argv=None):
         ("build_qp", vm(build, 2), (mb, rs, refs)),
         (f"qp.solve warm x{w.wcfg.qp_iterations}", vm(solve, 2), (mb, qp, warm)),
         ("wbc.control (build+solve+tau)", vm(control, 3), (mb, rs, refs, st)),
-        ("whole tick", vm(full_tick, 4), (mb, d, st, met, vpb)),
+        ("whole tick", vm(full_tick, 4), (mb, phys, st, met, vpb)),
     ]
     opt = setup.m_c.opt
     print(

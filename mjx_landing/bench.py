@@ -81,17 +81,25 @@ def run(
     quick: bool = False,
     mujoco_cores: int | None = None,
     stop_when_flat: bool = True,
+    on_row=None,
 ) -> list[dict]:
-    """Benchmark rows, one per batch size (see module docstring)."""
+    """Benchmark rows, one per batch size (see module docstring).
+
+    The MuJoCo C reference runs first, so every row carries its ratio even if a later
+    batch size is cut short; ``on_row(rows)`` is called after each row (to save them).
+    """
     device = jax.devices()[0]
     dev = f"{device.platform}:{device.device_kind}"
     rows = []
     best = 0.0
-    runner = None
+    ref = None
     for B in batches:
         try:
             runner = experiment.ChunkRunner(B, verbose=False)
-            c = runner._compiled("exp2", {}, 10)
+            c = runner._compiled("exp2", {}, 10, compile=False)
+            if ref is None:  # CPU work, while no GPU program runs
+                steps = 5000 if quick else 20000
+                ref = mujoco_c_steps_per_s(c.setup.m_c, steps=steps, cores=mujoco_cores)
             sched = jax.tree_util.tree_map(lambda a: a[:ticks], c.sched)
             jobs_vp = jax.tree_util.tree_map(
                 lambda a, B=B: jnp.broadcast_to(jnp.asarray(a, jnp.float32), (B,) + np.shape(a)),
@@ -115,6 +123,8 @@ def run(
         except Exception as e:  # noqa: BLE001 - out of memory ends the doubling
             if "RESOURCE_EXHAUSTED" in str(e) or "out of memory" in str(e).lower():
                 rows.append({"batch": B, "device": dev, "error": "out of memory"})
+                if on_row is not None:
+                    on_row(rows)
                 break
             raise
         n_phys_full = B * ticks * rollout.RolloutConfig().physics_per_control
@@ -131,19 +141,17 @@ def run(
             "compile_s": compile_full,
             "compile_physics_s": compile_phys,
             "memory_per_rollout_bytes": (mem // B) if mem else None,
+            "mujoco_c_cores": ref["cores"],
+            "mujoco_c_physics_steps_per_s": ref["steps_per_s"],
+            "physics_speedup_vs_mujoco_c": phys_rate / ref["steps_per_s"],
         }
         rows.append(row)
         print(markdown([row]).splitlines()[-1], flush=True)
+        if on_row is not None:
+            on_row(rows)
         if stop_when_flat and e2e < 1.1 * best:
             break
         best = max(best, e2e)
-    if runner is not None:
-        ref = mujoco_c_steps_per_s(c.setup.m_c, steps=5000 if quick else 20000, cores=mujoco_cores)
-        for r in rows:
-            r["mujoco_c_cores"] = ref["cores"]
-            r["mujoco_c_physics_steps_per_s"] = ref["steps_per_s"]
-            if "physics_steps_per_s" in r:
-                r["physics_speedup_vs_mujoco_c"] = r["physics_steps_per_s"] / ref["steps_per_s"]
     return rows
 
 
@@ -179,10 +187,13 @@ def main(
         else:
             batches = [256 * 2**i for i in range(8)]
     ticks = ticks or (300 if quick else 2000)
-    rows = run(batches, ticks=ticks, physics_steps=ticks * 2, quick=quick)
+
+    def save(rows):
+        if json_path:
+            with open(json_path, "w") as f:
+                json.dump(rows, f, indent=2)
+
+    rows = run(batches, ticks=ticks, physics_steps=ticks * 2, quick=quick, on_row=save)
     print(f"device: {rows[0]['device']}; horizon {ticks} control ticks ({ticks * 2} physics steps)")
     print(markdown(rows))
-    if json_path:
-        with open(json_path, "w") as f:
-            json.dump(rows, f, indent=2)
     return 0

@@ -110,7 +110,12 @@ class ChunkRunner:
         self._cache: dict[tuple, _Compiled] = {}
         self.last_logs = None
 
-    def _compiled(self, terrain_ref: str, overrides: dict, steps: int) -> _Compiled:
+    def _compiled(
+        self, terrain_ref: str, overrides: dict, steps: int, *, compile: bool = True
+    ) -> _Compiled:
+        """The chunk program and its inputs; with ``compile=False`` everything but the
+        compile (``fn`` is then the jitted function, ``compile_s`` NaN, nothing cached):
+        for callers that build their own program from the parts, like `bench`."""
         key = (terrain_ref, json.dumps(overrides, sort_keys=True), steps)
         if key in self._cache:
             return self._cache[key]
@@ -150,6 +155,10 @@ class ChunkRunner:
             shardings = parallel.batch_shardings(axes, mesh)
             fn = parallel.shard_vmap(sim, axes, mesh)
             mx_b, d0, sched, vp = jax.device_put((mx_b, d0, sched, vp), shardings)
+        if not compile:
+            return _Compiled(
+                setup, mx, layout, ids, preset, fn, sched, d0, in_axes, float("nan"), shardings
+            )
         if self.verbose:
             on = f", sharded over {nd} devices" if nd > 1 else ""
             print(

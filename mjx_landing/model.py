@@ -28,7 +28,8 @@ Each foot body `{side}_foot` carries both ankle hinges (pitch first, then roll: 
 the distal axis); its origin is the ankle joint centre, `ankle_height` above the sole.
 Contact with the ground is through four spheres per foot at the sole corners
 (`CONTACT_CORNERS`), whose bottoms lie in the sole plane, plus a few coarse collision
-geoms on the rest of the body that only ever touch the floor.
+geoms on the rest of the body (group 3). Those detect a fall by their distance to the
+floor; they make contacts only with `HumanoidParams.body_contacts` on.
 
 `python -m mjx_landing.model` regenerates `models/humanoid.xml`, which is committed and
 checked against the builder by the tests.
@@ -75,7 +76,8 @@ DEFAULT_XML_PATH = Path(__file__).resolve().parent.parent / "models" / "humanoid
 
 # Collision filtering. MuJoCo tests a geom pair when (contype1 & conaffinity2) or
 # (contype2 & conaffinity1) is nonzero. Foot spheres (1, 0) and body geoms (2, 0) have
-# conaffinity 0, so no two robot geoms ever match; the floor (0, 3) matches both.
+# conaffinity 0, so no two robot geoms ever match; the floor (0, 3) matches both. Body
+# geoms get contype 0 unless `HumanoidParams.body_contacts` is on.
 FOOT_CONTYPE = 1
 BODY_CONTYPE = 2
 FLOOR_CONAFFINITY = FOOT_CONTYPE | BODY_CONTYPE
@@ -266,6 +268,12 @@ class HumanoidParams:
     """-, sliding friction coefficient of the floor."""
     body_friction: float = 1.0
     """-, sliding friction coefficient of the non-foot collision geoms."""
+    body_contacts: bool = False
+    """Whether the non-foot collision geoms make contacts with the floor. Off by default:
+    a rollout ends at the first touch of one (failure ``body_contact``), which
+    `robot.body_ground_gap` detects from the geoms' poses alone, so their contacts would
+    only add 15 always-present constraint slots (nefc 114 -> 86) to every physics step.
+    Turn on to watch a fall land physically (the viewer, renders after a failure)."""
     torsional_friction: float = 0.005
     """m, torsional friction of all collision geoms (irrelevant with condim 3)."""
     rolling_friction: float = 0.0001
@@ -495,7 +503,7 @@ def _collision(body, name: str, gtype, size, pos, p: HumanoidParams):
         type=gtype,
         size=[_r6(x) for x in size] + [0.0] * (3 - len(size)),
         pos=[_r6(x) for x in pos],
-        contype=BODY_CONTYPE,
+        contype=BODY_CONTYPE if p.body_contacts else 0,
         conaffinity=0,
         condim=3,
         group=GROUP_COLLISION,

@@ -55,6 +55,11 @@ class RobotIndex:
     foot_geoms: frozenset[int]  # geoms allowed to touch the ground
     floor_geom: int
     body_geoms: np.ndarray  # (k,) collision geoms of the robot that are not feet
+    # (k, 3) m and (k,) m: a body geom's lowest point is its centre minus
+    # sum_i |R[2, i]| body_geom_reach[i] minus body_geom_radius (`body_ground_gap`)
+    body_geom_reach: np.ndarray
+    body_geom_radius: np.ndarray
+    floor_height: float  # m, z of the floor plane
     pelvis_height_home: float  # m, pelvis z at `home`
     sole_heel_offset: float  # m, sole centre to the heel contact line along foot x
 
@@ -79,15 +84,19 @@ class RobotIndex:
         key = oid(mujoco.mjtObj.mjOBJ_KEY, "home")
         floor = geom("floor")
         foot_geoms = frozenset(int(g) for g in corner_geom.ravel())
-        collide = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
+        # The robot's coarse collision geoms (group 3), whether or not they make contacts
+        # (`HumanoidParams.body_contacts`): a fall is detected from their poses.
         body_geoms = np.array(
             [
                 g
                 for g in range(m.ngeom)
-                if collide[g] and g != floor and g not in foot_geoms and m.geom_bodyid[g] != 0
+                if m.geom_group[g] == model_lib.GROUP_COLLISION
+                and g not in foot_geoms
+                and m.geom_bodyid[g] != 0
             ],
             dtype=np.int32,
         )
+        reach, radius = _lowest_point_params(m, body_geoms)
         d = mujoco.MjData(m)
         mujoco.mj_resetDataKeyframe(m, d, key)
         mujoco.mj_kinematics(m, d)
@@ -120,6 +129,9 @@ class RobotIndex:
             foot_geoms=foot_geoms,
             floor_geom=floor,
             body_geoms=body_geoms,
+            body_geom_reach=reach,
+            body_geom_radius=radius,
+            floor_height=float(m.geom_pos[floor, 2]),
             pelvis_height_home=float(d.xpos[pelvis, 2]),
             sole_heel_offset=float(-rel[0]),
         )
@@ -129,6 +141,49 @@ class RobotIndex:
 
     def __eq__(self, other: object) -> bool:
         return self is other
+
+
+def _lowest_point_params(m: mujoco.MjModel, geoms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per geom: half extents along its local axes (k, 3) and the radius (k,) that give its
+    lowest point (see `body_ground_gap`). Boxes, capsules and spheres only."""
+    G = mujoco.mjtGeom
+    reach = np.zeros((len(geoms), 3))
+    radius = np.zeros(len(geoms))
+    for i, g in enumerate(geoms):
+        t, size = m.geom_type[g], m.geom_size[g]
+        if t == G.mjGEOM_BOX:
+            reach[i] = size
+        elif t == G.mjGEOM_CAPSULE:
+            reach[i, 2], radius[i] = size[1], size[0]
+        elif t == G.mjGEOM_SPHERE:
+            radius[i] = size[0]
+        else:
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(g))
+            raise ValueError(
+                f"body collision geom {name!r} has type {G(t).name}: use a box, capsule or "
+                "sphere (their lowest point is what detects a fall)"
+            )
+    return reach, radius
+
+
+def body_ground_gap(idx: RobotIndex, geom_xpos, geom_xmat):
+    """Height (m) of the lowest point of the robot's non-foot collision geoms above the
+    floor plane; below 0 is a touch (numpy or JAX arrays: both paths call it).
+
+    This is MuJoCo's own plane-box, plane-capsule and plane-sphere distance (the most
+    penetrating corner, cap or sphere bottom), so it fires exactly when those contacts
+    would have dist < 0, with no constraint rows for them in the physics step.
+    """
+    b = idx.body_geoms
+    rz = geom_xmat[b].reshape(-1, 3, 3)[:, 2, :]  # world z of each local axis
+    low = geom_xpos[b][:, 2] - (abs(rz) * idx.body_geom_reach).sum(-1) - idx.body_geom_radius
+    return low.min() - idx.floor_height
+
+
+def _floor_contact(idx: RobotIndex, geom_xpos, geom_xmat):
+    if idx.body_geoms.size == 0:
+        return np.bool_(False)
+    return body_ground_gap(idx, geom_xpos, geom_xmat) < 0
 
 
 class RobotState(NamedTuple):
@@ -184,31 +239,20 @@ def _point_jac_dot(m: mjx.Model, d: mjx.Data, point: jax.Array, body: int):
     return jdp.T, jdr.T
 
 
-def _non_foot_contact_mjx(idx: RobotIndex, d: mjx.Data) -> jax.Array:
-    if idx.body_geoms.size == 0:
-        return jnp.zeros((), bool)
-    c = d.contact
-    g1, g2 = c.geom1, c.geom2
-    body = jnp.asarray(idx.body_geoms)
-    hit1 = (g1[:, None] == body[None, :]).any(axis=1)
-    hit2 = (g2[:, None] == body[None, :]).any(axis=1)
-    return ((hit1 | hit2) & (c.dist < 0)).any()
-
-
 # m: a sole corner touches when it penetrates the ground. MuJoCo C lists only contacts
 # inside the (zero) margin while MJX lists every candidate pair, so any positive
 # threshold would make the two paths disagree.
 CORNER_CONTACT_DIST = 0.0
 
 
-def corner_contact_mjx(idx: RobotIndex, d: mjx.Data, corner_pos: jax.Array):
-    """((2, 4) bool, (2, 4, 3) contact points) of the sole spheres in d's contact list.
+def corner_contact_mjx(idx: RobotIndex, c, corner_pos: jax.Array):
+    """((2, 4) bool, (2, 4, 3) contact points) of the sole spheres in the contact list `c`
+    (an MJX data's ``_impl.contact``).
 
-    Called on the data a physics step returned, it gives the contacts of that step's
-    forward pass: the ones its force/torque readings saw (see `rollout.make_tick`).
-    `corner_pos` stands in for the point of a sphere that touches nothing.
+    Given the contacts a physics step used, it gives the ones its force/torque readings
+    saw (see `rollout.make_tick`). `corner_pos` stands in for the point of a sphere that
+    touches nothing.
     """
-    c = d._impl.contact
     g = jnp.asarray(idx.corner_geom).reshape(-1)
     near = c.dist < CORNER_CONTACT_DIST
     hit = ((c.geom1[None, :] == g[:, None]) | (c.geom2[None, :] == g[:, None])) & near[None]
@@ -263,7 +307,9 @@ def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex) -> RobotState:
     sd = d.sensordata
     fa, ta = idx.ft_force_adr, idx.ft_torque_adr
     foot_acc, foot_ldot = _foot_dynamics_mjx(m, d, idx)
-    corner_contact, corner_contact_pos = corner_contact_mjx(idx, d, jnp.stack(corners))
+    corner_contact, corner_contact_pos = corner_contact_mjx(
+        idx, d._impl.contact, jnp.stack(corners)
+    )
     return RobotState(
         time=d.time,
         qpos=d.qpos,
@@ -288,7 +334,7 @@ def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex) -> RobotState:
         ft_torque=jnp.stack([sd[a : a + 3] for a in ta]),
         ft_pos=d.site_xpos[jnp.array(idx.ft_site)],
         ft_rot=d.site_xmat[jnp.array(idx.ft_site)].reshape(N_FEET, 3, 3),
-        floor_contact=_non_foot_contact_mjx(idx, d),
+        floor_contact=_floor_contact(idx, d.geom_xpos, d.geom_xmat),
         corner_contact=corner_contact,
         corner_contact_pos=corner_contact_pos,
         foot_com=d.xipos[jnp.array(idx.foot_body)],
@@ -359,11 +405,7 @@ def measure_mujoco(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> Robo
         tjd.append(jac_dot_pair(d.xpos[b], b)[1] @ d.qvel)
     trunk_jac = np.stack(tj)
     sd = d.sensordata
-    con = d.contact
-    n = d.ncon
-    g1, g2, dist = con.geom1[:n], con.geom2[:n], con.dist[:n]
-    body = np.isin(g1, idx.body_geoms) | np.isin(g2, idx.body_geoms)
-    floor_contact = bool(np.any(body & (dist < 0)))
+    floor_contact = bool(_floor_contact(idx, d.geom_xpos, d.geom_xmat))
     corner_contact, corner_contact_pos = corner_contact_mujoco(idx, d, np.stack(corners))
     foot_dyn = np.stack([_foot_dynamics_mujoco(m, d, b) for b in idx.foot_body])
     return RobotState(

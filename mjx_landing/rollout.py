@@ -1,10 +1,13 @@
 """Rollout: 2 kHz MJX physics, 1 kHz whole-body control, lax.scan over time.
 
-Written for one robot; `jax.vmap` is applied once, in `simulate_batch`. Each control
-tick runs the first physics step in two halves, so the controller reads the mass
-matrix, bias forces and Jacobians MJX has just computed for the current state instead
-of recomputing them: position and velocity stages, then the controller, then the rest
-of the step with the new torque; the second physics step holds that torque.
+Written for one robot; `jax.vmap` is applied once, in `simulate_batch`. A physics step is
+split in two halves, `pre_control` (position and velocity stages) and `post_control`
+(the rest), and the scan carries the state between them: each control tick the
+controller reads the mass matrix, bias forces and Jacobians MJX has just computed for
+the current state instead of recomputing them, then `physics_per_control` times
+`post_control` with its torque followed by `pre_control` of the next state. That inner
+loop is a `lax.scan`, so the program holds one copy of the physics step, not one per
+substep, which is what most of the compile time goes to.
 
 A rollout that fails (NaN, fall, trunk tilt, a non-foot geom on the ground) records
 the failure and is frozen in its last valid state, so it cannot poison its batch.
@@ -294,36 +297,58 @@ class Monitor:
         return met, ok, sample
 
 
+def physics_substeps(m: mjx.Model, d1: mjx.Data, ctrl: jax.Array, n: int):
+    """n physics steps holding ``ctrl``, from and to the split state of `pre_control`.
+
+    Returns the next split state and the contact list of the last step, the one its
+    force/torque readings saw: `pre_control` runs collision for the new state, so it is
+    taken before that.
+    """
+
+    def step(carry, _):
+        d = post_control(m, carry[0].replace(ctrl=ctrl))
+        return (pre_control(m, d), d._impl.contact), None
+
+    return jax.lax.scan(step, (d1, d1._impl.contact), None, length=n)[0]
+
+
 def make_tick(m: mjx.Model, w: Walker):  # noqa: D103
-    """One control tick for one robot: (carry, schedule row) -> (carry, log sample)."""
+    """One control tick for one robot: (carry, schedule row) -> (carry, log sample).
+
+    The carry's data is split-stepped (`pre_control` done, as `split_initial` returns it)
+    and comes with the contact list of the last physics step.
+    """
     mon = Monitor(w.idx, w.rcfg, w.swing_foot_id)
 
     def tick(carry, row: ctl.Schedule):
-        d, st, met, vp = carry
+        (d1, contact), st, met, vp = carry
         # The sensors' ZMP belongs to the last physics step (MuJoCo computes force/torque
         # in its acceleration stage), so the support polygon it is judged against is that
-        # step's contact set, read before pre_control runs collision for the new state.
-        d1 = pre_control(m, d)
+        # step's contact set, not the one pre_control found for the new state.
         rs = measure_mjx(m, d1, w.idx)
-        cc, cp = corner_contact_mjx(w.idx, d, rs.corner_pos)
+        cc, cp = corner_contact_mjx(w.idx, contact, rs.corner_pos)
         rs = rs._replace(corner_contact=cc, corner_contact_pos=cp)
         refs, st = ctl.walk_refs(w.sp, row, rs, st, vp)
         out = wbc.control(w.wcfg, w.idx, rs, refs, warm_start=st.warm, fallback_tau=st.tau)
-        d2 = post_control(m, d1.replace(ctrl=out.tau.astype(d.qpos.dtype)))
-        for _ in range(w.rcfg.physics_per_control - 1):
-            d2 = mjx.step(m, d2)
+        nxt = physics_substeps(m, d1, out.tau.astype(d1.qpos.dtype), w.rcfg.physics_per_control)
         st = st._replace(warm=out.solution, tau=out.tau)
-        code = mon.failure_code(rs, mon.finite(d2.qpos, d2.qvel))
+        code = mon.failure_code(rs, mon.finite(nxt[0].qpos, nxt[0].qvel))
         sol = out.solution
         met, ok, sample = mon.update(
             met, rs, row, code, refs, out.tau, sol.primal_residual, sol.dual_residual, out.ok
         )
         # Freeze a failed rollout in its last valid state: nothing it does afterwards
         # can reach the metrics or, through NaN, anything else.
-        d_next = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), d2, d)
-        return (d_next, st, met, vp), sample
+        kept = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), nxt, (d1, contact))
+        return (kept, st, met, vp), sample
 
     return tick
+
+
+def split_initial(m: mjx.Model, d0: mjx.Data):
+    """The carry's physics part for `make_tick` from MJX data after `mj_forward`: the
+    split state, and d0's own contacts (what its sensors saw)."""
+    return pre_control(m, d0), d0._impl.contact
 
 
 def initial_data(m_c: mujoco.MjModel, qpos=None, qvel=None) -> mujoco.MjData:
@@ -367,6 +392,8 @@ def _log_period(w: Walker, T: int) -> int:
 def make_simulate(w: Walker):
     """A function (m, d0, schedule) -> (Metrics, Log, final data) for one robot.
 
+    The final data is split-stepped: `pre_control` has run on it.
+
     jit it, and vmap it over d0 (and over m for per-rollout terrains). `m` and the
     schedule are arguments, not constants, so one compiled program serves every
     terrain and every plan of the same length; give it `pad_schedule(w, schedule)`.
@@ -387,7 +414,8 @@ def make_simulate(w: Walker):
         )
         vp = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), vp)
         row0 = jax.tree_util.tree_map(lambda a: a[0], xs)
-        rs = measure_mjx(m, pre_control(m, d0), w.idx)
+        phys = split_initial(m, d0)
+        rs = measure_mjx(m, phys[0], w.idx)
         st = ctl.initial_ctrl_state(rs)
         refs, _ = ctl.walk_refs(w.sp, row0, rs, st, vp)
         # A well-converged cold solve seeds the warm start of the first tick.
@@ -400,7 +428,7 @@ def make_simulate(w: Walker):
             carry, samples = jax.lax.scan(tick, carry, chunk)
             return carry, jax.tree_util.tree_map(lambda a: a[-1], samples)
 
-        (d, st, met, _), log = jax.lax.scan(outer, (d0, st, met, vp), xs)
+        ((d, _), st, met, _), log = jax.lax.scan(outer, (phys, st, met, vp), xs)
         return met, log, d
 
     return simulate

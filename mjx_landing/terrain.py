@@ -421,13 +421,16 @@ def add_tiles(
 
     * ``prune``: ``max_geom_pairs`` = `max_tile_pairs`, so MJX runs the sphere-box test on
       the nearest 8 of the 4 x n_tiles pairs only; provably no touching pair is dropped.
-    * ``cap_contacts``: ``max_contact_points`` = the contact count of the scene without
-      tiles, so MJX keeps only that many deepest contacts and the constraint solver works
-      on the same number of rows as on flat ground. Exact while no more contacts penetrate
-      at once than the flat scene has slots (23 for the humanoid): the 8 sole spheres
-      touch at most a floor and a tile each (16), leaving 7 for body geoms of a fall.
+    * ``cap_contacts``: ``max_contact_points`` = the larger of the contact count of the
+      scene without tiles and two per sole sphere (a floor and a tile each), so MJX keeps
+      only that many deepest contacts. Exact while no more contacts penetrate at once:
+      16 for the humanoid (8 floor slots, and the tile pairs `prune` leaves), or 23 with
+      `HumanoidParams.body_contacts`, where the 8 spheres on floor and tile leave 7 for
+      body geoms of a fall.
     """
-    n_flat = _contact_slots(spec.compile()) if cap_contacts and layout.center.shape[0] else 0
+    n_flat = 0
+    if cap_contacts and layout.center.shape[0]:
+        n_flat = max(_contact_slots(spec.compile()), 2 * 2 * len(CONTACT_CORNERS))
     names: list[str] = []
     friction = [
         max(params.floor_friction, params.foot_friction),

@@ -22,7 +22,7 @@
       <inertial pos="0 0 0" mass="7" diaginertia="0.0508667 0.0263667 0.0543667"/>
       <joint name="root" type="free"/>
       <geom name="pelvis_vis" size="0.08 0.13 0.07" type="box" contype="0" conaffinity="0" group="1" rgba="0.7 0.72 0.78 1"/>
-      <geom name="pelvis_col" size="0.08 0.13 0.07" type="box" contype="2" conaffinity="0" group="3" rgba="0.8 0.3 0.3 0.4"/>
+      <geom name="pelvis_col" size="0.08 0.13 0.07" type="box" contype="0" conaffinity="0" group="3" rgba="0.8 0.3 0.3 0.4"/>
       <site name="imu" size="0.01"/>
       <body name="left_hip_yaw_link" pos="0 0.09 -0.08">
         <inertial pos="0 0 0.05" mass="1" diaginertia="0.00145833 0.00145833 0.00125"/>
@@ -40,7 +40,7 @@
               <inertial pos="0 0 -0.14" mass="4" diaginertia="0.0433333 0.0433333 0.005"/>
               <joint name="left_knee" range="0 2.4" armature="0.1" damping="1" axis="0 1 0" limited="true"/>
               <geom name="left_shank_vis" size="0.05 0.125" pos="0 0 -0.175" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.7 0.72 0.78 1"/>
-              <geom name="left_shank_col" size="0.05 0.0725" pos="0 0 -0.1225" type="capsule" contype="2" conaffinity="0" group="3" rgba="0.8 0.3 0.3 0.4"/>
+              <geom name="left_shank_col" size="0.05 0.0725" pos="0 0 -0.1225" type="capsule" contype="0" conaffinity="0" group="3" rgba="0.8 0.3 0.3 0.4"/>
               <body name="left_foot" pos="0 0 -0.35">
                 <inertial pos="0.03 0 -0.048" mass="2" diaginertia="0.00346667 0.00913333 0.0104667"/>
                 <joint name="left_ankle_pitch" range="-1 0.8" armature="0.05" damping="1" axis="0 1 0" limited="true"/>
@@ -74,7 +74,7 @@
               <inertial pos="0 0 -0.14" mass="4" diaginertia="0.0433333 0.0433333 0.005"/>
               <joint name="right_knee" range="0 2.4" armature="0.1" damping="1" axis="0 1 0" limited="true"/>
               <geom name="right_shank_vis" size="0.05 0.125" pos="0 0 -0.175" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.7 0.72 0.78 1"/>
-              <geom name="right_shank_col" size="0.05 0.0725" pos="0 0 -0.1225" type="capsule" contype="2" conaffinity="0" group="3" rgba="0.8 0.3 0.3 0.4"/>
+              <geom name="right_shank_col" size="0.05 0.0725" pos="0 0 -0.1225" type="capsule" contype="0" conaffinity="0" group="3" rgba="0.8 0.3 0.3 0.4"/>
               <body name="right_foot" pos="0 0 -0.35">
                 <inertial pos="0.03 0 -0.048" mass="2" diaginertia="0.00346667 0.00913333 0.0104667"/>
                 <joint name="right_ankle_pitch" range="-1 0.8" armature="0.05" damping="1" axis="0 1 0" limited="true"/>
@@ -100,11 +100,11 @@
           <inertial pos="0 0 0.19" mass="14" diaginertia="0.273467 0.206267 0.1428"/>
           <joint name="trunk_pitch" range="-0.3 0.8" armature="0.1" damping="1" axis="0 1 0" limited="true"/>
           <geom name="torso_vis" size="0.09 0.15 0.19" pos="0 0 0.19" type="box" contype="0" conaffinity="0" group="1" rgba="0.7 0.72 0.78 1"/>
-          <geom name="torso_col" size="0.09 0.15 0.19" pos="0 0 0.19" type="box" contype="2" conaffinity="0" group="3" rgba="0.8 0.3 0.3 0.4"/>
+          <geom name="torso_col" size="0.09 0.15 0.19" pos="0 0 0.19" type="box" contype="0" conaffinity="0" group="3" rgba="0.8 0.3 0.3 0.4"/>
           <body name="head" pos="0 0 0.38">
             <inertial pos="0 0 0.12" mass="4" diaginertia="0.01296 0.01296 0.01296"/>
             <geom name="head_vis" size="0.09" pos="0 0 0.12" contype="0" conaffinity="0" group="1" rgba="0.7 0.72 0.78 1"/>
-            <geom name="head_col" size="0.09" pos="0 0 0.12" contype="2" conaffinity="0" group="3" rgba="0.8 0.3 0.3 0.4"/>
+            <geom name="head_col" size="0.09" pos="0 0 0.12" contype="0" conaffinity="0" group="3" rgba="0.8 0.3 0.3 0.4"/>
           </body>
           <body name="left_shoulder_pitch_link" pos="0 0.2 0.33">
             <inertial pos="0 0 0" mass="0.5" diaginertia="0.0004608 0.0004608 0.0004608"/>
@@ -122,7 +122,7 @@
                   <joint name="left_elbow" range="-2.4 0" armature="0.02" damping="0.5" axis="0 1 0" limited="true"/>
                   <geom name="left_forearm_vis" size="0.035 0.09" pos="0 0 -0.125" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.7 0.72 0.78 1"/>
                   <geom name="left_hand_vis" size="0.04" pos="0 0 -0.25" contype="0" conaffinity="0" group="1" rgba="0.7 0.72 0.78 1"/>
-                  <geom name="left_hand_col" size="0.04" pos="0 0 -0.25" contype="2" conaffinity="0" group="3" rgba="0.8 0.3 0.3 0.4"/>
+                  <geom name="left_hand_col" size="0.04" pos="0 0 -0.25" contype="0" conaffinity="0" group="3" rgba="0.8 0.3 0.3 0.4"/>
                 </body>
               </body>
             </body>
@@ -143,7 +143,7 @@
                   <joint name="right_elbow" range="-2.4 0" armature="0.02" damping="0.5" axis="0 1 0" limited="true"/>
                   <geom name="right_forearm_vis" size="0.035 0.09" pos="0 0 -0.125" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.7 0.72 0.78 1"/>
                   <geom name="right_hand_vis" size="0.04" pos="0 0 -0.25" contype="0" conaffinity="0" group="1" rgba="0.7 0.72 0.78 1"/>
-                  <geom name="right_hand_col" size="0.04" pos="0 0 -0.25" contype="2" conaffinity="0" group="3" rgba="0.8 0.3 0.3 0.4"/>
+                  <geom name="right_hand_col" size="0.04" pos="0 0 -0.25" contype="0" conaffinity="0" group="3" rgba="0.8 0.3 0.3 0.4"/>
                 </body>
               </body>
             </body>

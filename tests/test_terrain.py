@@ -206,10 +206,16 @@ def test_pairs_are_per_lane_and_pruned(exp2, plan, exp2_layout):
     assert np.all(m.geom_sameframe[ids] == mujoco.mjtSameFrame.mjSAMEFRAME_NONE)
     # one tile per sphere within bounding range: 8 nearest pairs suffice
     assert m.numeric("max_geom_pairs").data[0] == 8
-    # and MJX keeps as many contacts (constraint rows) as on flat ground
+    # MJX's contact slots: a floor and a tile for each of the 8 sole spheres
     flat = model.load_model()
-    assert mjx.make_data(m)._impl.contact.dist.shape == mjx.make_data(flat)._impl.contact.dist.shape
-    assert m.numeric("max_contact_points").data[0] == 23
+    assert mjx.make_data(flat)._impl.contact.dist.shape[0] == 8
+    assert mjx.make_data(m)._impl.contact.dist.shape[0] == 16
+    assert m.numeric("max_contact_points").data[0] == 16
+    # with body contacts the cap is the flat scene's 23 slots (15 of them body geoms')
+    p = model.HumanoidParams(body_contacts=True)
+    mb, _, _ = terrain.build_terrain_model(exp2, plan.footstep_pos, plan.footstep_foot, p)
+    assert mjx.make_data(mb)._impl.contact.dist.shape[0] == 23
+    assert mb.numeric("max_contact_points").data[0] == 23
     # abutting tiles: a sphere may reach two tiles of its lane
     long = terrain.TerrainPreset(name="long", height_range=(0, 0.01), tile_length=0.6)
     lay2 = terrain.tile_layout(long, plan.footstep_pos, plan.footstep_foot)
