@@ -446,6 +446,39 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def compile_cache_dir() -> str | None:
+    """Where compiled programs are kept between runs: ``$MJX_LANDING_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/mjx-landing/xla`` (``~/.cache/...``); an empty variable turns it off."""
+    import os
+    from pathlib import Path
+
+    env = os.environ.get("MJX_LANDING_CACHE_DIR")
+    if env is not None:
+        return env or None
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return str(Path(base) / "mjx-landing" / "xla")
+
+
+def _enable_compile_cache() -> None:
+    """JAX's persistent compilation cache, keyed by the program: a rerun, a resumed sweep,
+    or a second experiment whose terrain has the same structure (exp1 after exp2, a
+    severity ladder) loads the executable instead of compiling it again (1-2 min each on
+    a GPU). Only programs that took a second or more to compile are stored."""
+    import os
+
+    path = compile_cache_dir()
+    if not path:
+        return
+    if "jax" in sys.modules:  # already imported (a caller's process): set it live
+        import jax
+
+        jax.config.update("jax_compilation_cache_dir", path)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    else:  # read by JAX when it is imported; commands that never need it stay fast
+        os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", path)
+        os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -453,6 +486,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     from mjx_landing.exceptions import MjxLandingError
+
+    if not getattr(args, "dry_run", False):
+        _enable_compile_cache()
 
     try:
         return int(args.func(args))

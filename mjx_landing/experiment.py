@@ -88,6 +88,8 @@ class ChunkRunner:
     list of local devices; the compiled batch (:attr:`compiled_batch_size`) is
     ``batch_size`` rounded up to a multiple of their number. ``gait_overrides``: fields
     of `gait.GaitConfig` for every walk (e.g. shorter ``t_init``/``t_final`` in tests).
+    ``wcfg``: the whole-body controller's gains and weights (`wbc.WBCConfig`; default
+    its defaults), e.g. stiffer swing-foot gains in a sensitivity study.
     """
 
     def __init__(
@@ -98,6 +100,7 @@ class ChunkRunner:
         verbose: bool = True,
         devices=None,
         gait_overrides: dict | None = None,
+        wcfg=None,
     ):
         self.batch_size = int(batch_size)
         if self.batch_size < 1:
@@ -107,6 +110,7 @@ class ChunkRunner:
         self.devices = parallel.resolve_devices(devices)
         self.compiled_batch_size = parallel.round_up(self.batch_size, len(self.devices))
         self.gait_overrides = dict(gait_overrides or {})
+        self.wcfg = wcfg
         self._cache: dict[tuple, _Compiled] = {}
         self.last_logs = None
 
@@ -125,7 +129,9 @@ class ChunkRunner:
             preset, base.plan.footstep_pos, base.plan.footstep_foot
         )
         rcfg = rollout.RolloutConfig(log_every=self.log_every)
-        setup = WalkSetup.create("HS", steps, m_c=m_c, rcfg=rcfg, **self.gait_overrides)
+        setup = WalkSetup.create(
+            "HS", steps, m_c=m_c, rcfg=rcfg, wcfg=self.wcfg, **self.gait_overrides
+        )
         # mjx puts on jax.devices()[0], which another process owns under jax.distributed
         dev = self.devices[0]
         mx = mjx.put_model(m_c, device=dev)

@@ -1,3 +1,9 @@
 """Shared test settings. Compiled functions live in module/session fixtures."""
 
-import mjx_landing  # noqa: F401  (sets PJRT_NPROC before any test imports jax)
+import os
+
+# The CLI keeps compiled programs in a persistent cache under the user's home; tests
+# that call it in-process must neither write there nor depend on what a run left there.
+os.environ["MJX_LANDING_CACHE_DIR"] = ""
+
+import mjx_landing  # noqa: E402, F401  (sets PJRT_NPROC before any test imports jax)

@@ -78,3 +78,14 @@ def test_dry_run_counts(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "24 rollouts" in text  # 2 experiments x 3 terrains x 4 variants
     assert not out.exists()
+
+
+def test_compile_cache_location(monkeypatch, tmp_path):
+    """The persistent compile cache: the variable wins, empty turns it off, else XDG."""
+    monkeypatch.setenv("MJX_LANDING_CACHE_DIR", str(tmp_path / "c"))
+    assert cli.compile_cache_dir() == str(tmp_path / "c")
+    monkeypatch.setenv("MJX_LANDING_CACHE_DIR", "")
+    assert cli.compile_cache_dir() is None
+    monkeypatch.delenv("MJX_LANDING_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
+    assert cli.compile_cache_dir() == str(tmp_path / "x" / "mjx-landing" / "xla")
