@@ -199,6 +199,18 @@ def _run_sweep_cmd(spec, out, args, title: str, cluster) -> int:
     n_local = len(jax.local_devices())
     who = f", worker {pid} of {n}" if n > 1 else ""
     print(f"device: {_device_kind()} ({n_local} local device(s){who})", flush=True)
+    import dataclasses
+
+    stored = sweep._read_sweep_json(out)
+    if stored is not None and stored.get("fingerprint") == spec.fingerprint:
+        # a resumed sweep keeps its chunks (the job order depends on them)
+        spec = dataclasses.replace(spec, chunk_size=int(stored["chunk_size"]))
+    elif on_gpu and getattr(args, "chunk_size", None) is None:
+        # A preset's chunk size is sized for a CPU; an accelerator wants thousands.
+        auto = experiment.auto_batch_size() * n_local
+        if auto > spec.chunk_size:
+            spec = dataclasses.replace(spec, chunk_size=auto)
+            print(f"chunks of up to {auto} rollouts on this device (--chunk-size sets it)")
     # Compile for the largest chunk only: one terrain per experiment needs 4, not 64.
     biggest = sweep.largest_chunk(spec)
     runner = experiment.ChunkRunner(biggest)

@@ -80,6 +80,27 @@ def variant_batch(jobs: pd.DataFrame) -> ctl.VariantParams:
     return jax.tree_util.tree_map(lambda *a: np.stack(a), *vps)
 
 
+# Device memory one rollout of the chunk program needs, with margin: the bench measured
+# 1.0 MB per rollout (peak bytes in use / batch) on an H200 at batch 2048.
+BYTES_PER_ROLLOUT = 2_000_000
+# Largest automatic batch: throughput per rollout stops growing around here (`bench`).
+MAX_AUTO_BATCH = 8192
+
+
+def auto_batch_size(device=None, *, cap: int = MAX_AUTO_BATCH) -> int:
+    """The batch for an accelerator: the largest power of two up to ``cap`` whose
+    rollouts fit in half of the device memory JAX may use (``cap`` if it does not say)."""
+    device = device or jax.local_devices()[0]
+    try:
+        limit = (device.memory_stats() or {}).get("bytes_limit")
+    except Exception:  # noqa: BLE001 - backends without memory statistics
+        limit = None
+    if not limit:
+        return int(cap)
+    n = max(1, int(0.5 * limit // BYTES_PER_ROLLOUT))
+    return int(min(cap, 2 ** (n.bit_length() - 1)))
+
+
 class ChunkRunner:
     """Callable jobs -> results for `sweep.run_sweep`, caching compiled programs.
 
