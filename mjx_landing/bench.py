@@ -47,10 +47,9 @@ def _peak_bytes() -> int | None:
 
 
 def _mujoco_worker(args):
-    xml, steps = args
+    m, steps = args
     import mujoco
 
-    m = mujoco.MjModel.from_xml_string(xml)
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, 0)
     t0 = time.perf_counter()
@@ -64,12 +63,11 @@ def mujoco_c_steps_per_s(m_c, steps: int = 20000, cores: int | None = None) -> d
     import mujoco
 
     cores = cores or os.cpu_count() or 1
-    path = "/tmp/_mjx_landing_bench.xml"
-    mujoco.mj_saveLastXML(path, m_c)
-    xml = open(path).read()
+    # The model itself travels (MjModel pickles): the terrain scene's tiles were made
+    # movable after compiling, which its XML cannot say.
     ctx = mp.get_context("spawn")
     with ctx.Pool(cores) as pool:
-        rates = pool.map(_mujoco_worker, [(xml, steps)] * cores)
+        rates = pool.map(_mujoco_worker, [(m_c, steps)] * cores)
     return {"cores": cores, "steps_per_s": float(np.sum(rates))}
 
 

@@ -80,11 +80,12 @@ def variant_batch(jobs: pd.DataFrame) -> ctl.VariantParams:
     return jax.tree_util.tree_map(lambda *a: np.stack(a), *vps)
 
 
-# Device memory one rollout of the chunk program needs, with margin: the bench measured
-# 1.0 MB per rollout (peak bytes in use / batch) on an H200 at batch 2048.
-BYTES_PER_ROLLOUT = 2_000_000
-# Largest automatic batch: throughput per rollout stops growing around here (`bench`).
-MAX_AUTO_BATCH = 8192
+# Device memory one rollout of the chunk program needs, with a 3x margin: the bench
+# measured 0.32 MB per rollout (peak bytes in use / batch) on an H100 at 8192 and 16384.
+BYTES_PER_ROLLOUT = 1_000_000
+# Largest automatic batch. On an H100 the full loop ran 259 simulated s per s at 8192 and
+# 299 at 16384 (`bench`, reports/bench/bench_h100.json); larger was not measured.
+MAX_AUTO_BATCH = 16384
 
 
 def auto_batch_size(device=None, *, cap: int = MAX_AUTO_BATCH) -> int:
