@@ -230,3 +230,36 @@ def test_mjx_step_matches_mujoco(m):
     np.testing.assert_allclose(np.asarray(dx.qvel), d.qvel, rtol=0, atol=1e-4)
     # F/T sensors agree too (N, N m)
     np.testing.assert_allclose(np.asarray(dx.sensordata), d.sensordata, rtol=1e-3, atol=1e-2)
+
+
+def test_body_ground_gap_is_mujocos_own_contact_distance():
+    """Body geoms make no contacts by default; the fall check that replaces them,
+    `robot.body_ground_gap`, equals MuJoCo's plane-box/capsule/sphere distance of the same
+    geoms when they do make contacts, over random poses, touching or not."""
+    from mjx_landing.robot import RobotIndex, body_ground_gap
+
+    m_off = model_lib.build_model()
+    body_off = [g for g in range(m_off.ngeom) if m_off.geom_group[g] == model_lib.GROUP_COLLISION]
+    assert len(body_off) == 7 and np.all(m_off.geom_contype[body_off] == 0)
+    m = model_lib.build_model(model_lib.HumanoidParams(body_contacts=True))
+    idx = RobotIndex.from_model(m)
+    np.testing.assert_array_equal(idx.body_geoms, RobotIndex.from_model(m_off).body_geoms)
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(0)
+    touching = 0
+    for _ in range(60):
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+        d.qpos[2] = rng.uniform(0.05, 0.9)  # pelvis height: from lying to standing
+        quat = rng.normal(size=4)
+        d.qpos[3:7] = quat / np.linalg.norm(quat)
+        d.qpos[7:] += rng.uniform(-0.5, 0.5, size=m.nq - 7)
+        mujoco.mj_forward(m, d)
+        gap = body_ground_gap(idx, d.geom_xpos, d.geom_xmat)
+        con = d.contact[: d.ncon]
+        body = np.isin(con.geom1, idx.body_geoms) | np.isin(con.geom2, idx.body_geoms)
+        if body.any():
+            touching += 1
+            np.testing.assert_allclose(gap, con.dist[body].min(), atol=1e-9)
+        else:
+            assert gap >= 0.0
+    assert 10 <= touching <= 50  # both cases were exercised

@@ -388,3 +388,22 @@ def test_cluster_flags_are_checked_before_anything_runs(tmp_path, capsys):
     assert code == 0
     assert "worker 1 of 3:" in capsys.readouterr().out
     assert not (tmp_path / "o").exists()
+
+
+def test_auto_batch_size_from_device_memory():
+    """The accelerator batch: the largest power of two whose rollouts fit in half the
+    memory JAX may use, capped; the cap where a device reports nothing."""
+    from mjx_landing import experiment
+
+    class Dev:
+        def __init__(self, stats):
+            self.stats = stats
+
+        def memory_stats(self):
+            return self.stats
+
+    per = experiment.BYTES_PER_ROLLOUT
+    assert experiment.auto_batch_size(Dev({"bytes_limit": 60e9})) == experiment.MAX_AUTO_BATCH
+    assert experiment.auto_batch_size(Dev({"bytes_limit": 2 * 3000 * per})) == 2048
+    assert experiment.auto_batch_size(Dev({"bytes_limit": 2 * per})) == 1
+    assert experiment.auto_batch_size(Dev(None), cap=512) == 512
