@@ -81,8 +81,8 @@ def main(argv=None) -> int:
     ap.add_argument("--chunk", type=int, default=64)
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
-    if any(s <= 0 for s in args.bandwidth + args.severity):
-        ap.error("--bandwidth and --severity factors must be > 0")
+    if any(s <= 0 for s in args.bandwidth) or any(f < 0 for f in args.severity):
+        ap.error("--bandwidth factors must be > 0 and --severity factors >= 0 (0: flat)")
     spec = _spec(args, args.severity)  # validated before anything compiles
     cli._enable_compile_cache()
     from mjx_landing import experiment, wbc
