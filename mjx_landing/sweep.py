@@ -1210,12 +1210,14 @@ def finalize(
 
 
 def git_commit() -> str:
-    """Short commit hash of the package's repository, or ``"unknown"``."""
+    """Short commit hash of the package's repository, ``-dirty`` appended when the
+    working tree differs from it (the run's code is then not that commit), or
+    ``"unknown"``."""
     if not (PACKAGE_ROOT / ".git").exists():
         return "unknown"
     try:
         res = subprocess.run(
-            ["git", "-C", str(PACKAGE_ROOT), "rev-parse", "--short", "HEAD"],
+            ["git", "-C", str(PACKAGE_ROOT), "describe", "--always", "--dirty", "--abbrev=7"],
             capture_output=True,
             text=True,
             timeout=10,
