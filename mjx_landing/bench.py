@@ -60,8 +60,6 @@ def _mujoco_worker(args):
 
 def mujoco_c_steps_per_s(m_c, steps: int = 20000, cores: int | None = None) -> dict:
     """MuJoCo C physics (zero torque, from `home`) on every core: total steps/s."""
-    import mujoco
-
     cores = cores or os.cpu_count() or 1
     # The model itself travels (MjModel pickles): the terrain scene's tiles were made
     # movable after compiling, which its XML cannot say.

@@ -264,11 +264,14 @@ def corner_contact_mjx(idx: RobotIndex, c, corner_pos: jax.Array):
     return (n > 0).reshape(shape), pos.reshape(shape + (3,))
 
 
-def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex) -> RobotState:
+def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex, contact=None) -> RobotState:
     """RobotState from MJX data after `fwd_position` and `fwd_velocity` (inside jit).
 
     The force/torque readings are those of the last completed physics step (MuJoCo
-    computes them in the acceleration stage), a 0.5 ms sensor delay.
+    computes them in the acceleration stage), a 0.5 ms sensor delay. ``contact``: the
+    contact list the sole-corner contacts are read from (default: d's own, the collision
+    of its current state); the rollout passes the last physics step's, which the
+    force/torque readings saw.
     """
     qvel = d.qvel
     M = mjx.full_m(m, d)
@@ -308,7 +311,7 @@ def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex) -> RobotState:
     fa, ta = idx.ft_force_adr, idx.ft_torque_adr
     foot_acc, foot_ldot = _foot_dynamics_mjx(m, d, idx)
     corner_contact, corner_contact_pos = corner_contact_mjx(
-        idx, d._impl.contact, jnp.stack(corners)
+        idx, d._impl.contact if contact is None else contact, jnp.stack(corners)
     )
     return RobotState(
         time=d.time,

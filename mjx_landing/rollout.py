@@ -26,7 +26,7 @@ from mujoco import mjx
 
 from mjx_landing import controller as ctl
 from mjx_landing import wbc
-from mjx_landing.robot import RobotIndex, corner_contact_mjx, measure_mjx
+from mjx_landing.robot import RobotIndex, measure_mjx
 
 COLD_ITERATIONS = 30  # QP iterations of the cold solve that seeds the first warm start
 
@@ -325,9 +325,7 @@ def make_tick(m: mjx.Model, w: Walker):  # noqa: D103
         # The sensors' ZMP belongs to the last physics step (MuJoCo computes force/torque
         # in its acceleration stage), so the support polygon it is judged against is that
         # step's contact set, not the one pre_control found for the new state.
-        rs = measure_mjx(m, d1, w.idx)
-        cc, cp = corner_contact_mjx(w.idx, contact, rs.corner_pos)
-        rs = rs._replace(corner_contact=cc, corner_contact_pos=cp)
+        rs = measure_mjx(m, d1, w.idx, contact)
         refs, st = ctl.walk_refs(w.sp, row, rs, st, vp)
         out = wbc.control(w.wcfg, w.idx, rs, refs, warm_start=st.warm, fallback_tau=st.tau)
         nxt = physics_substeps(m, d1, out.tau.astype(d1.qpos.dtype), w.rcfg.physics_per_control)

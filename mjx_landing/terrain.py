@@ -430,7 +430,9 @@ def add_tiles(
     """
     n_flat = 0
     if cap_contacts and layout.center.shape[0]:
-        n_flat = max(_contact_slots(spec.compile()), 2 * 2 * len(CONTACT_CORNERS))
+        n_spheres = len(SIDES) * len(CONTACT_CORNERS)
+        # a floor and a tile contact for every sole sphere
+        n_flat = max(_contact_slots(spec.compile()), 2 * n_spheres)
     names: list[str] = []
     friction = [
         max(params.floor_friction, params.foot_friction),
