@@ -14,6 +14,7 @@ import json
 import multiprocessing as mp
 import os
 import time
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -22,6 +23,42 @@ from mujoco import mjx
 
 from mjx_landing import experiment, rollout
 from mjx_landing import terrain as terrain_lib
+
+
+class Programs(NamedTuple):
+    """The two programs the bench times, jitted (not compiled), with their inputs."""
+
+    full: object  # jit(vmap(simulate)): the whole loop, HS+HAC on Experiment 2 terrains
+    full_args: tuple
+    physics: object  # jit(vmap(scan of mjx.step)): the same scene, no controller
+    physics_args: tuple
+    m_c: object  # the MuJoCo model of the scene
+
+
+def programs(B: int, *, ticks: int, physics_steps: int, wcfg=None) -> Programs:
+    """Batch-B programs of the walking scene: the full loop over the first `ticks`
+    control ticks of the 10-step HS+HAC plan on Experiment 2 terrains (trials 0..B-1),
+    and `physics_steps` plain MJX steps of the same scene and terrains at zero torque."""
+    runner = experiment.ChunkRunner(B, verbose=False, wcfg=wcfg)
+    c = runner._compiled("exp2", {}, 10, compile=False)
+    sched = jax.tree_util.tree_map(lambda a: a[:ticks], c.sched)
+    jobs_vp = jax.tree_util.tree_map(
+        lambda a: jnp.broadcast_to(jnp.asarray(a, jnp.float32), (B,) + np.shape(a)),
+        c.setup.variant._replace(hac=np.float64(1.0)),
+    )
+    samples = terrain_lib.sample_batch(c.preset, c.layout, 0, np.arange(B))
+    mx_b, in_axes = terrain_lib.batch_model(c.mx, c.tile_ids, samples)
+    sim = rollout.make_simulate(c.setup.walker(c.mx))
+    full = jax.jit(jax.vmap(sim, in_axes=(in_axes, 0, None, 0)))
+
+    def physics(m, d):
+        def body(d, _):
+            return mjx.step(m, d), None
+
+        return jax.lax.scan(body, d, None, length=physics_steps)[0].qpos
+
+    phys = jax.jit(jax.vmap(physics, in_axes=(in_axes, 0)))
+    return Programs(full, (mx_b, c.d0, sched, jobs_vp), phys, (mx_b, c.d0), c.setup.m_c)
 
 
 def _timed(fn, *args, repeats: int = 1):
@@ -78,6 +115,7 @@ def run(
     mujoco_cores: int | None = None,
     stop_when_flat: bool = True,
     on_row=None,
+    wcfg=None,
 ) -> list[dict]:
     """Benchmark rows, one per batch size (see module docstring).
 
@@ -91,31 +129,13 @@ def run(
     ref = None
     for B in batches:
         try:
-            runner = experiment.ChunkRunner(B, verbose=False)
-            c = runner._compiled("exp2", {}, 10, compile=False)
+            progs = programs(B, ticks=ticks, physics_steps=physics_steps, wcfg=wcfg)
             if ref is None:  # CPU work, while no GPU program runs
                 steps = 5000 if quick else 20000
-                ref = mujoco_c_steps_per_s(c.setup.m_c, steps=steps, cores=mujoco_cores)
-            sched = jax.tree_util.tree_map(lambda a: a[:ticks], c.sched)
-            jobs_vp = jax.tree_util.tree_map(
-                lambda a, B=B: jnp.broadcast_to(jnp.asarray(a, jnp.float32), (B,) + np.shape(a)),
-                c.setup.variant._replace(hac=np.float64(1.0)),
-            )
-            samples = terrain_lib.sample_batch(c.preset, c.layout, 0, np.arange(B))
-            mx_b, in_axes = terrain_lib.batch_model(c.mx, c.tile_ids, samples)
-            sim = rollout.make_simulate(c.setup.walker(c.mx))
-            full = jax.jit(jax.vmap(sim, in_axes=(in_axes, 0, None, 0)))
-            compile_full, t_full = _timed(full, mx_b, c.d0, sched, jobs_vp)
+                ref = mujoco_c_steps_per_s(progs.m_c, steps=steps, cores=mujoco_cores)
+            compile_full, t_full = _timed(progs.full, *progs.full_args)
             mem = _peak_bytes()
-
-            def physics(m, d):
-                def body(d, _):
-                    return mjx.step(m, d), None
-
-                return jax.lax.scan(body, d, None, length=physics_steps)[0].qpos
-
-            phys = jax.jit(jax.vmap(physics, in_axes=(in_axes, 0)))
-            compile_phys, t_phys = _timed(phys, mx_b, c.d0)
+            compile_phys, t_phys = _timed(progs.physics, *progs.physics_args)
         except Exception as e:  # noqa: BLE001 - out of memory ends the doubling
             if "RESOURCE_EXHAUSTED" in str(e) or "out of memory" in str(e).lower():
                 rows.append({"batch": B, "device": dev, "error": "out of memory"})
@@ -132,7 +152,7 @@ def run(
             "device": dev,
             "physics_steps_per_s": phys_rate,
             "end_to_end_steps_per_s": e2e,
-            "sim_seconds_per_wall_second": e2e * float(c.setup.m_c.opt.timestep),
+            "sim_seconds_per_wall_second": e2e * float(progs.m_c.opt.timestep),
             "controller_share": max(0.0, 1.0 - t_phys_equiv / t_full),
             "compile_s": compile_full,
             "compile_physics_s": compile_phys,

@@ -211,6 +211,17 @@ def _run_sweep_cmd(spec, out, args, title: str, cluster) -> int:
         if auto > spec.chunk_size:
             spec = dataclasses.replace(spec, chunk_size=auto)
             print(f"chunks of up to {auto} rollouts on this device (--chunk-size sets it)")
+    if (
+        on_gpu
+        and stored is None
+        and not spec.mix_experiments
+        and len(spec.experiments) > 1
+        and experiment.experiments_share_program(spec)
+    ):
+        # One batch across experiments (Table II's exp1 and exp2 run the same program):
+        # 1,000 terrains per cell are one chunk of 8,000, not two half-size ones.
+        spec = dataclasses.replace(spec, mix_experiments=True)
+        print("chunks mix experiments (their terrains share one program)")
     # Compile for the largest chunk only: one terrain per experiment needs 4, not 64.
     biggest = sweep.largest_chunk(spec)
     runner = experiment.ChunkRunner(biggest)

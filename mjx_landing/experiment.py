@@ -66,6 +66,40 @@ def load_terrain(ref: str, overrides: dict | None) -> terrain_lib.TerrainPreset:
     return preset
 
 
+def terrain_structure(preset: terrain_lib.TerrainPreset, steps: int, gait_overrides=None) -> str:
+    """A hash of the MuJoCo model (and tile layout) a preset's chunk program is built on.
+
+    Presets with equal hashes differ only in what each rollout draws (tile heights and
+    tilts, passed per rollout as batched model fields), so one compiled program runs
+    them all, and a chunk may mix their rollouts (``mix_experiments``): Experiment 1 and
+    2 share one (same tiles, only the ranges differ).
+    """
+    import hashlib
+
+    import mujoco
+
+    base = WalkSetup.create("HS", steps, **(gait_overrides or {}))
+    m_c, layout, ids = terrain_lib.build_terrain_model(
+        preset, base.plan.footstep_pos, base.plan.footstep_foot
+    )
+    buf = np.zeros(mujoco.mj_sizeModel(m_c), np.uint8)
+    mujoco.mj_saveModel(m_c, None, buf)
+    h = hashlib.sha256(buf.tobytes())
+    for a in (*layout, ids):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()[:16]
+
+
+def experiments_share_program(spec) -> bool:
+    """Whether every experiment of a sweep spec runs in one chunk program (see
+    `terrain_structure`), so that its chunks may mix experiments."""
+    keys = {
+        terrain_structure(load_terrain(e.terrain, e.overrides_dict), spec.steps)
+        for e in spec.experiments
+    }
+    return len(keys) == 1
+
+
 def variant_batch(jobs: pd.DataFrame) -> ctl.VariantParams:
     """VariantParams with a leading axis over the jobs (numpy float64)."""
     vps = []
@@ -201,6 +235,30 @@ class ChunkRunner:
         self._cache[key] = c
         return c
 
+    def _chunk_presets(self, jobs: pd.DataFrame, c: _Compiled) -> list:
+        """Each job's own terrain preset; a chunk may mix presets (``mix_experiments``)
+        only where they share the compiled program (`terrain_structure`)."""
+        by_key = {}
+        out = []
+        for ref, ov, steps in zip(jobs.terrain, jobs.overrides, jobs.steps, strict=True):
+            key = (ref, ov if isinstance(ov, str) else "{}")
+            if key not in by_key:
+                preset = load_terrain(ref, json.loads(key[1]))
+                if preset != c.preset:
+                    mine = terrain_structure(preset, int(steps), self.gait_overrides)
+                    theirs = terrain_structure(c.preset, int(steps), self.gait_overrides)
+                    if mine != theirs:
+                        from mjx_landing.exceptions import InvalidConfig
+
+                        raise InvalidConfig(
+                            f"terrains {c.preset.name!r} and {preset.name!r} need different "
+                            "simulation programs, so their rollouts cannot share a chunk; "
+                            "set mix_experiments = false in the sweep file."
+                        )
+                by_key[key] = preset
+            out.append(by_key[key])
+        return out
+
     def __call__(self, jobs: pd.DataFrame) -> pd.DataFrame:
         first = jobs.iloc[0]
         overrides = json.loads(first.overrides) if isinstance(first.overrides, str) else {}
@@ -211,9 +269,10 @@ class ChunkRunner:
             raise ValueError(f"a chunk of {n} jobs exceeds the compiled batch size {B}")
         padded = pd.concat([jobs] + [jobs.iloc[[0]]] * (B - n), ignore_index=True)
         seeds = padded.seed.to_numpy()
+        presets = self._chunk_presets(padded, c)
         samples = [
-            terrain_lib.sample_terrain(c.preset, c.layout, int(s), int(t))
-            for s, t in zip(seeds, padded.trial.to_numpy(), strict=True)
+            terrain_lib.sample_terrain(p, c.layout, int(s), int(t))
+            for p, s, t in zip(presets, seeds, padded.trial.to_numpy(), strict=True)
         ]
         samples = terrain_lib.TerrainSample(*(np.stack(x) for x in zip(*samples, strict=True)))
         mx_b, _ = terrain_lib.batch_model(c.mx, c.tile_ids, samples)

@@ -325,19 +325,26 @@ def make_tick(m: mjx.Model, w: Walker):  # noqa: D103
         # The sensors' ZMP belongs to the last physics step (MuJoCo computes force/torque
         # in its acceleration stage), so the support polygon it is judged against is that
         # step's contact set, not the one pre_control found for the new state.
-        rs = measure_mjx(m, d1, w.idx, contact)
-        refs, st = ctl.walk_refs(w.sp, row, rs, st, vp)
+        # The named scopes only label the compiled ops (benchmarks/profile_scan.py sums
+        # device time per part of the tick); they do not change the computation.
+        with jax.named_scope("measure"):
+            rs = measure_mjx(m, d1, w.idx, contact)
+        with jax.named_scope("refs"):
+            refs, st = ctl.walk_refs(w.sp, row, rs, st, vp)
         out = wbc.control(w.wcfg, w.idx, rs, refs, warm_start=st.warm, fallback_tau=st.tau)
-        nxt = physics_substeps(m, d1, out.tau.astype(d1.qpos.dtype), w.rcfg.physics_per_control)
+        with jax.named_scope("physics"):
+            tau = out.tau.astype(d1.qpos.dtype)
+            nxt = physics_substeps(m, d1, tau, w.rcfg.physics_per_control)
         st = st._replace(warm=out.solution, tau=out.tau)
-        code = mon.failure_code(rs, mon.finite(nxt[0].qpos, nxt[0].qvel))
-        sol = out.solution
-        met, ok, sample = mon.update(
-            met, rs, row, code, refs, out.tau, sol.primal_residual, sol.dual_residual, out.ok
-        )
-        # Freeze a failed rollout in its last valid state: nothing it does afterwards
-        # can reach the metrics or, through NaN, anything else.
-        kept = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), nxt, (d1, contact))
+        with jax.named_scope("monitor"):
+            code = mon.failure_code(rs, mon.finite(nxt[0].qpos, nxt[0].qvel))
+            sol = out.solution
+            met, ok, sample = mon.update(
+                met, rs, row, code, refs, out.tau, sol.primal_residual, sol.dual_residual, out.ok
+            )
+            # Freeze a failed rollout in its last valid state: nothing it does afterwards
+            # can reach the metrics or, through NaN, anything else.
+            kept = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), nxt, (d1, contact))
         return (kept, st, met, vp), sample
 
     return tick

@@ -16,6 +16,9 @@ field               meaning
 ``terrains``        int > 0: terrain trials per experiment (N)
 ``steps``           int > 0: walking steps per rollout (default 10)
 ``chunk_size``      int > 0: rollouts per chunk (default 64)
+``mix_experiments`` bool, optional (default false): let a chunk hold rows of consecutive
+                    experiments, so that a large batch is filled across experiments (the
+                    runner must be able to run their terrains in one program)
 ``experiments``     list of tables ``{name, terrain = preset name or .toml path,
                     overrides = {field = value, ...}}``; ``terrain`` defaults to ``name``
 ``variants``        subset of ``FF``, ``HS``, ``FF+HAC``, ``HS+HAC``
@@ -34,15 +37,18 @@ variants in Table II order (FF, HS, FF+HAC, HS+HAC), then gain set (file order),
 angle (file order) and trial. Each experiment's rows are cut into chunks of
 ``chunk_size`` consecutive rows (the last chunk of an experiment may be smaller), so a
 chunk never mixes experiments (one terrain preset per chunk) and mostly holds every
-variant of the same few trials: an interrupted sweep leaves paired results.
+variant of the same few trials: an interrupted sweep leaves paired results. With
+``mix_experiments`` the cut runs over all rows at once: only the sweep's last chunk may be
+smaller, and a chunk may span the end of one experiment and the start of the next.
 
 Output folder of :func:`run_sweep`:
 
 - ``sweep.json``: ``{"format", "engine_version", "fingerprint", "name", "chunk_size",
   "n_rollouts", "n_chunks", "created_utc", "source", "spec"}``; the fingerprint is a hash
-  of the canonical spec JSON (without ``description`` and ``chunk_size``) and the engine
-  version. A folder holding another fingerprint is refused; the same one resumes (with
-  the chunk size stored here, as the job order depends on it).
+  of the canonical spec JSON (without ``description``, ``chunk_size`` and
+  ``mix_experiments``) and the engine version. A folder holding another fingerprint is
+  refused; the same one resumes (with the chunk size and ``mix_experiments`` stored here,
+  as the job order depends on them).
 - ``shards/chunk_{i:05d}.parquet``: the job columns plus the metrics of chunk ``i``,
   sorted by job, written atomically; its schema metadata ``mjx_landing.shard`` records
   the fingerprint, chunk index, row count and the seconds ``run_chunk`` took.
@@ -61,6 +67,7 @@ workers through ``jax.distributed``. Shards written by a worker also record its
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -148,6 +155,7 @@ _FIELDS = (
     "terrains",
     "steps",
     "chunk_size",
+    "mix_experiments",
     "experiments",
     "variants",
     "gains",
@@ -219,6 +227,7 @@ class SweepSpec:
     chunk_size: int = 64
     description: str = ""
     source: str = field(default="<dict>", compare=False)
+    mix_experiments: bool = False
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], source: str = "<cli>") -> SweepSpec:
@@ -240,14 +249,18 @@ class SweepSpec:
             gains=[g.to_spec() for g in self.gains],
             heel_angles_deg=list(self.heel_angles_deg),
         )
+        if self.mix_experiments:  # absent when false, as in sweeps written before it
+            d["mix_experiments"] = True
         return d
 
     @property
     def fingerprint(self) -> str:
-        """Hash of what determines the results: the spec less description and chunk size."""
+        """Hash of what determines the results: the spec less description and the chunk
+        layout (chunk size, mix_experiments), which a resumed sweep takes from its folder."""
         d = self.to_dict()
         d.pop("description", None)
         d.pop("chunk_size", None)
+        d.pop("mix_experiments", None)
         d["engine_version"] = ENGINE_VERSION
         canon = json.dumps(d, sort_keys=True, separators=(",", ":"), allow_nan=False)
         return hashlib.sha256(canon.encode("utf-8")).hexdigest()[:16]
@@ -488,6 +501,9 @@ def _parse(d: Mapping[str, Any], src: str) -> SweepSpec:
     n = _int_field(d, "terrains", src, None, 1, "terrain trials per experiment")
     steps = _int_field(d, "steps", src, 10, 1, "walking steps per rollout")
     chunk = _int_field(d, "chunk_size", src, 64, 1, "rollouts per chunk")
+    mix = d.get("mix_experiments", False)
+    if not isinstance(mix, bool):
+        raise _fail(src, f"field 'mix_experiments' must be true or false, got {mix!r}.")
 
     experiments = _parse_experiments(
         _list_field(d, "experiments", src, None, "tables {name, terrain, overrides}"), src
@@ -530,6 +546,7 @@ def _parse(d: Mapping[str, Any], src: str) -> SweepSpec:
         chunk_size=chunk,
         description=description,
         source=src,
+        mix_experiments=mix,
     )
 
 
@@ -568,7 +585,10 @@ def expand(spec: SweepSpec, chunk_size: int | None = None) -> pd.DataFrame:
                     else (math.nan, math.nan, math.nan)
                 )
                 for t in trials:
-                    cols["chunk"].append(chunk0 + n_rows // c)
+                    if spec.mix_experiments:  # one cut over every experiment's rows
+                        cols["chunk"].append(len(cols["chunk"]) // c)
+                    else:
+                        cols["chunk"].append(chunk0 + n_rows // c)
                     cols["experiment"].append(exp.name)
                     cols["terrain"].append(exp.terrain)
                     cols["overrides"].append(ov)
@@ -850,6 +870,15 @@ def _resolve(
                 file=sys.stderr,
             )
         c = old
+    if stored is not None:
+        mix = bool((stored.get("spec") or {}).get("mix_experiments", False))
+        if mix != spec.mix_experiments:
+            print(
+                f"note: {out} was started with mix_experiments = {str(mix).lower()}; "
+                "resuming with it, as the job order depends on it.",
+                file=sys.stderr,
+            )
+            spec = dataclasses.replace(spec, mix_experiments=mix)
     jobs = expand(spec, chunk_size=c)
     return stored, c, jobs, chunk_bounds(jobs)
 

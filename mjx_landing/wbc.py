@@ -279,12 +279,15 @@ def control(
     tick then holds `fallback_tau` (the previous torque) and warm-starts the next tick
     from a zeroed solution, so one bad tick neither poisons the state nor the solver.
     """
-    maps = contact_maps(cfg, rs)
-    problem = build_qp(cfg, idx, rs, ref, maps)
-    sol = qp_lib.solve(problem, iterations=cfg.qp_iterations, warm_start=warm_start)
-    ok = jnp.all(jnp.isfinite(sol.x))
-    sol = jax.tree_util.tree_map(lambda a: jnp.where(ok, a, jnp.zeros_like(a)), sol)
-    tau, qdd, f = torques(idx, cfg, rs, sol.x, maps)
-    if fallback_tau is not None:
-        tau = jnp.where(ok, tau, fallback_tau.astype(tau.dtype))
+    with jax.named_scope("build_qp"):  # labels for benchmarks/profile_scan.py
+        maps = contact_maps(cfg, rs)
+        problem = build_qp(cfg, idx, rs, ref, maps)
+    with jax.named_scope("qp_solve"):
+        sol = qp_lib.solve(problem, iterations=cfg.qp_iterations, warm_start=warm_start)
+    with jax.named_scope("torques"):
+        ok = jnp.all(jnp.isfinite(sol.x))
+        sol = jax.tree_util.tree_map(lambda a: jnp.where(ok, a, jnp.zeros_like(a)), sol)
+        tau, qdd, f = torques(idx, cfg, rs, sol.x, maps)
+        if fallback_tau is not None:
+            tau = jnp.where(ok, tau, fallback_tau.astype(tau.dtype))
     return QPOutput(tau=tau, qdd=qdd, contact_force=f, solution=sol, ok=ok)

@@ -296,6 +296,41 @@ def test_resume_keeps_the_stored_chunk_size(spec, reference, tmp_path, capsys):
     pd.testing.assert_frame_equal(df, reference)
 
 
+def test_mixed_chunks_cut_across_experiments(spec):
+    import dataclasses
+
+    mixed = dataclasses.replace(spec, mix_experiments=True)
+    a, b = sweep.expand(spec), sweep.expand(mixed)
+    # the same jobs in the same order; only the cut into chunks differs
+    pd.testing.assert_frame_equal(a.drop(columns="chunk"), b.drop(columns="chunk"))
+    sizes = b.groupby("chunk").size().to_numpy()
+    assert (sizes[:-1] == 8).all() and 0 < sizes[-1] <= 8
+    assert (b["chunk"].to_numpy() == np.arange(len(b)) // 8).all()
+    assert (b.groupby("chunk")["experiment"].nunique() > 1).any()
+    assert (a.groupby("chunk")["experiment"].nunique() == 1).all()
+    assert a["chunk"].nunique() >= b["chunk"].nunique()
+    # a layout choice, like the chunk size: not part of what the results are
+    assert mixed.fingerprint == spec.fingerprint
+    assert "mix_experiments" not in spec.to_dict()
+    assert sweep.SweepSpec.from_dict(mixed.to_dict()) == mixed
+
+
+def test_resume_keeps_the_stored_experiment_mixing(spec, reference, tmp_path, capsys):
+    import dataclasses
+
+    mixed = dataclasses.replace(spec, mix_experiments=True)
+    first = Counter(fail_on=2)
+    with pytest.raises(RuntimeError):
+        sweep.run_sweep(mixed, tmp_path, first, progress=False)
+    resume = Counter()
+    df = sweep.run_sweep(spec, tmp_path, resume, progress=False)
+    assert "mix_experiments = true" in capsys.readouterr().err
+    n_mixed = sweep.expand(mixed)["chunk"].nunique()
+    assert len(first.calls) + len(resume.calls) == n_mixed  # nothing ran twice
+    assert (df["chunk"].to_numpy() == sweep.expand(mixed)["chunk"].to_numpy()).all()
+    pd.testing.assert_frame_equal(df.drop(columns="chunk"), reference.drop(columns="chunk"))
+
+
 def test_shards_of_another_fingerprint_are_recomputed(spec, reference, tmp_path):
     other = sweep.SweepSpec.from_dict(base_dict(seed=4))
     sweep.run_sweep(other, tmp_path, Counter(), progress=False)
@@ -369,6 +404,7 @@ def test_dry_run_writes_nothing_and_reports_counts(spec, tmp_path, capsys):
         ({"seed": -1}, ["'seed'", ">= 0"]),
         ({"steps": 0}, ["'steps'"]),
         ({"chunk_size": 0}, ["'chunk_size'"]),
+        ({"mix_experiments": "yes"}, ["'mix_experiments'", "true or false"]),
         ({"variants": ["FF", "XX"]}, ["unknown variant 'XX'", "FF, HS, FF+HAC, HS+HAC"]),
         ({"variants": []}, ["'variants'", "empty list"]),
         ({"variants": ["FF", "FF"]}, ["'variants'", "twice"]),

@@ -351,3 +351,32 @@ def test_heightmap_png(tmp_path, exp1, plan):
         exp1, s, layout, tmp_path / "h.png", plan.footstep_pos, plan.footstep_foot
     )
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_experiments_1_and_2_share_one_chunk_program():
+    """Table II's two experiments differ only in what each rollout draws, so a chunk may
+    mix them (``mix_experiments``); each job still draws from its own preset."""
+    import types
+
+    from mjx_landing import experiment, sweep
+    from mjx_landing.exceptions import InvalidConfig
+
+    p1, p2, ob = (terrain.load_preset(n) for n in ("exp1", "exp2", "obstacle"))
+    s1, s2, so = (experiment.terrain_structure(p, 10) for p in (p1, p2, ob))
+    assert s1 == s2 != so
+    t2 = sweep.load_sweep("table2", overrides={"terrains": 2})
+    assert experiment.experiments_share_program(t2)
+    other = sweep.SweepSpec.from_dict(
+        {**t2.to_dict(), "experiments": [{"name": "exp2"}, {"name": "obstacle"}]}
+    )
+    assert not experiment.experiments_share_program(other)
+
+    jobs = sweep.expand(t2)
+    mixed = jobs.iloc[[0, len(jobs) - 1]]  # an exp1 job and an exp2 job
+    assert list(mixed.experiment) == ["exp1", "exp2"]
+    runner = experiment.ChunkRunner(2, verbose=False)
+    compiled = types.SimpleNamespace(preset=p2)  # the program was built from exp2
+    assert runner._chunk_presets(mixed, compiled) == [p1, p2]
+    bad = sweep.expand(other).iloc[[0, -1]]
+    with pytest.raises(InvalidConfig, match="cannot share a chunk"):
+        runner._chunk_presets(bad, compiled)
