@@ -46,6 +46,8 @@ class _Compiled:
     compile_s: float
     shardings: tuple | None = None
     """Per-argument input shardings (model, d0, schedule, variant); None on one device."""
+    structure: str = ""
+    """`terrain_structure` of the model the program was built on."""
 
 
 def load_terrain(ref: str, overrides: dict | None) -> terrain_lib.TerrainPreset:
@@ -66,6 +68,24 @@ def load_terrain(ref: str, overrides: dict | None) -> terrain_lib.TerrainPreset:
     return preset
 
 
+def _structure_hash(m_c, layout, ids) -> str:
+    import hashlib
+
+    import mujoco
+
+    buf = np.zeros(mujoco.mj_sizeModel(m_c), np.uint8)
+    mujoco.mj_saveModel(m_c, None, buf)
+    h = hashlib.sha256(buf.tobytes())
+    for a in (*layout, ids):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()[:16]
+
+
+def _terrain_model(preset: terrain_lib.TerrainPreset, steps: int, gait_overrides=None):
+    base = WalkSetup.create("HS", steps, **(gait_overrides or {}))
+    return terrain_lib.build_terrain_model(preset, base.plan.footstep_pos, base.plan.footstep_foot)
+
+
 def terrain_structure(preset: terrain_lib.TerrainPreset, steps: int, gait_overrides=None) -> str:
     """A hash of the MuJoCo model (and tile layout) a preset's chunk program is built on.
 
@@ -74,20 +94,7 @@ def terrain_structure(preset: terrain_lib.TerrainPreset, steps: int, gait_overri
     them all, and a chunk may mix their rollouts (``mix_experiments``): Experiment 1 and
     2 share one (same tiles, only the ranges differ).
     """
-    import hashlib
-
-    import mujoco
-
-    base = WalkSetup.create("HS", steps, **(gait_overrides or {}))
-    m_c, layout, ids = terrain_lib.build_terrain_model(
-        preset, base.plan.footstep_pos, base.plan.footstep_foot
-    )
-    buf = np.zeros(mujoco.mj_sizeModel(m_c), np.uint8)
-    mujoco.mj_saveModel(m_c, None, buf)
-    h = hashlib.sha256(buf.tobytes())
-    for a in (*layout, ids):
-        h.update(np.ascontiguousarray(a).tobytes())
-    return h.hexdigest()[:16]
+    return _structure_hash(*_terrain_model(preset, steps, gait_overrides))
 
 
 def experiments_share_program(spec) -> bool:
@@ -176,14 +183,13 @@ class ChunkRunner:
         """The chunk program and its inputs; with ``compile=False`` everything but the
         compile (``fn`` is then the jitted function, ``compile_s`` NaN, nothing cached):
         for callers that build their own program from the parts, like `bench`."""
-        key = (terrain_ref, json.dumps(overrides, sort_keys=True), steps)
+        preset = load_terrain(terrain_ref, overrides)
+        m_c, layout, ids = _terrain_model(preset, steps, self.gait_overrides)
+        # Keyed by the model, not the preset's name: Experiment 1 and 2 (and any presets
+        # that differ only in their draws) share one compiled program.
+        key = (_structure_hash(m_c, layout, ids), steps)
         if key in self._cache:
             return self._cache[key]
-        preset = load_terrain(terrain_ref, overrides)
-        base = WalkSetup.create("HS", steps, **self.gait_overrides)
-        m_c, layout, ids = terrain_lib.build_terrain_model(
-            preset, base.plan.footstep_pos, base.plan.footstep_foot
-        )
         rcfg = rollout.RolloutConfig(log_every=self.log_every)
         setup = WalkSetup.create(
             "HS", steps, m_c=m_c, rcfg=rcfg, wcfg=self.wcfg, **self.gait_overrides
@@ -219,8 +225,9 @@ class ChunkRunner:
             mx_b, d0, sched, vp = jax.device_put((mx_b, d0, sched, vp), shardings)
         if not compile:
             return _Compiled(
-                setup, mx, layout, ids, preset, fn, sched, d0, in_axes, float("nan"), shardings
-            )
+                setup, mx, layout, ids, preset, fn, sched, d0, in_axes, float("nan"), shardings,
+                key[0],
+            )  # fmt: skip
         if self.verbose:
             on = f", sharded over {nd} devices" if nd > 1 else ""
             print(
@@ -230,7 +237,7 @@ class ChunkRunner:
         compiled = fn.lower(mx_b, d0, sched, vp).compile()
         c = _Compiled(
             setup, mx, layout, ids, preset, compiled, sched, d0, in_axes,
-            time.perf_counter() - t0, shardings,
+            time.perf_counter() - t0, shardings, key[0],
         )  # fmt: skip
         self._cache[key] = c
         return c
@@ -246,8 +253,7 @@ class ChunkRunner:
                 preset = load_terrain(ref, json.loads(key[1]))
                 if preset != c.preset:
                     mine = terrain_structure(preset, int(steps), self.gait_overrides)
-                    theirs = terrain_structure(c.preset, int(steps), self.gait_overrides)
-                    if mine != theirs:
+                    if mine != c.structure:
                         from mjx_landing.exceptions import InvalidConfig
 
                         raise InvalidConfig(

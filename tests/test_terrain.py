@@ -375,7 +375,7 @@ def test_experiments_1_and_2_share_one_chunk_program():
     mixed = jobs.iloc[[0, len(jobs) - 1]]  # an exp1 job and an exp2 job
     assert list(mixed.experiment) == ["exp1", "exp2"]
     runner = experiment.ChunkRunner(2, verbose=False)
-    compiled = types.SimpleNamespace(preset=p2)  # the program was built from exp2
+    compiled = types.SimpleNamespace(preset=p2, structure=s2)  # a program built from exp2
     assert runner._chunk_presets(mixed, compiled) == [p1, p2]
     bad = sweep.expand(other).iloc[[0, -1]]
     with pytest.raises(InvalidConfig, match="cannot share a chunk"):
