@@ -305,7 +305,7 @@ def _cmd_table2(args: argparse.Namespace) -> int:
             import jax
 
             # The same command scales up where there is an accelerator. On a 2-core CPU
-            # one terrain per experiment (8 rollouts) takes about 7 minutes, most of it
+            # one terrain per experiment (8 rollouts) takes about 4.5 minutes, most of it
             # compiling; 16 take about an hour.
             args.terrains = 1 if jax.default_backend() == "cpu" else 1000
         overrides["terrains"] = args.terrains
