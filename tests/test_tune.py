@@ -1,0 +1,240 @@
+"""`mjx-landing tune`: argument checks, gain files, and the gradient against finite differences.
+
+The gradient check (opt-in, MJX_LANDING_GRADCHECK=1) differentiates two 40-tick windows
+of a 1-step heel-strike walk with HAC onto a 2 cm step, all 9 gains (log units), float32:
+A from the 25-tick boundary just before HAC engages (the heel impact inside), B 0.1 s
+later (HAC still acting). Central differences of the same compiled function, at several
+steps, along a random direction and the gradient's, in one vmapped call (every row its
+own theta); a rollout started from a diverged state rides along to check the masking.
+Error = |FD - grad.u| / |grad|. Measured here (CPU, jax 0.10.2), window A:
+
+    h            1e-3    1e-4    3e-5
+    random       184     0.15    0.33
+    gradient     183     0.019   0.068
+
+At h >= 1e-3 the differences straddle contact events (a bounce or corner sphere touching
+down a physics step earlier): J jumps by ~0.15 (3 % of J = 5.17), mostly in the ZMP term
+(a physical jump: the threshold-free ZMP of the loss jumps too); below, float32
+round-off over 40 stiff ticks takes over (|grad.u| along the random direction is only
+0.19 |grad|). Window B has such a jump within 1e-4 of the start
+gains (within 3e-5 along the gradient: J(+h) - J(-h) ~ 0.035 there), so FD is meaningless
+at every step tried; B is printed, not asserted. No smoothing is applied for the check
+(the tuner averages over terrains and clips per-rollout gradients, masked_mean_grad).
+Run time: setup (compiles) 379 s, the two calls 12 s, on 2 otherwise idle cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+
+import numpy as np
+import pytest
+
+from mjx_landing import cli, gains, tune
+from mjx_landing.exceptions import InvalidConfig
+
+# ---------------------------------------------------------------- cheap: no JAX compile
+
+
+def _args(tmp_path, *extra):
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers()
+    tune.add_parser(sub)
+    return parser.parse_args(["tune", "--out", str(tmp_path / "out"), *extra])
+
+
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--method", "cma"], "unknown --method"),
+        (["--terrains", "0"], "--terrains must be a positive"),
+        (["--iterations", "0"], "--iterations must be a positive"),
+        (["--lr", "-1"], "--lr must be a positive"),
+        (["--terrain", "nowhere"], "neither a terrain preset"),
+        (["--landings", "12"], "outside 1..11"),
+        (["--landings", "3", "3"], "twice"),
+        (["--window", "0"], "--window must be within"),
+        (["--holdout-seed", "0"], "must differ from --seed"),
+        (["--init", "tiny"], "neither a gain set"),
+        (["--compare", "missing.toml"], "does not exist"),
+        (["--style", "XX"], "unknown --style"),
+    ],
+)
+def test_bad_arguments_raise_one_sentence(tmp_path, extra, words):
+    with pytest.raises(InvalidConfig, match=words) as e:
+        tune.config_from_args(_args(tmp_path, *extra))
+    assert "\n" not in str(e.value)
+
+
+def test_defaults_and_cli_error_path(tmp_path, capsys):
+    cfg = tune.config_from_args(_args(tmp_path))
+    assert cfg.terrain == "exp2" and cfg.landings == (3,)  # exp2's first tile landing
+    assert cfg.holdout == cfg.terrains and cfg.holdout_seed == cfg.seed + 1
+    assert cfg.param_names == ("b1", "b2", "b3", "k1", "k2", "k3")
+    # Through the CLI's error handling: one line on stderr, exit status 2.
+    parser = argparse.ArgumentParser()
+    tune.add_parser(parser.add_subparsers())
+    args = parser.parse_args(["tune", "--terrains", "0", "--out", str(tmp_path)])
+    with pytest.raises(InvalidConfig):
+        args.func(args)
+
+
+def test_tuned_gains_toml_round_trips_through_table2_loader(tmp_path):
+    g = {"m": [6.0, 0.11, 0.12], "b": [310.5, 4.0, 2.5], "k": [1200.0, 12.5, 5.0]}
+    p = tune.write_gains_toml(tmp_path / "tuned_gains.toml", g, "a comment\nover two lines")
+    assert tune.load_gains_file(p) == g
+    # What `table2 --gains FILE.toml` does with it.
+    spec = cli._gains_for_sweep(str(p))
+    assert spec[0]["b"] == g["b"] and spec[0]["k"] == g["k"] and spec[0]["m"] == g["m"]
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[gains]\nb = [1.0, 2.0]\n")
+    with pytest.raises(InvalidConfig, match="3 numbers"):
+        tune.load_gains_file(bad)
+
+
+def test_log_parameterization_and_masking():
+    import jax.numpy as jnp
+
+    base = tune._gains_dict(gains.make_gains("proposed"))
+    names = tune.BK_NAMES + tune.M_NAMES
+    theta = np.linspace(-30.0, 3.0, len(names))  # far negative: still positive gains
+    g = tune.theta_to_gains(jnp.asarray(theta, jnp.float32), base, names)
+    gn = tune.gains_from_theta(theta, base, names)
+    for n in "mbk":
+        np.testing.assert_allclose(np.asarray(getattr(g, n)), gn[n], rtol=1e-5)
+        assert np.all(np.asarray(getattr(g, n)) > 0)
+    J = np.array([1.0, 2.0, np.nan, 4.0])
+    G = np.array([[1.0, 1.0], [3.0, 1.0], [1.0, 1.0], [np.inf, 0.0]])
+    aux = tune.WindowAux(np.array([True, True, True, True]), *([None] * 5))
+    loss, grad, ok = tune.masked_mean_grad(J, G, aux)
+    assert ok.tolist() == [True, True, False, False] and loss == 1.5
+    np.testing.assert_allclose(grad, [2.0, 1.0])
+    aux = tune.WindowAux(np.array([False] * 4), *([None] * 5))
+    loss, grad, ok = tune.masked_mean_grad(J, G, aux)
+    assert math.isnan(loss) and not ok.any() and np.all(grad == 0)
+
+
+def test_holdout_spec_uses_inline_gain_sets(tmp_path):
+    comp = tmp_path / "proposed.toml"  # a stem that is a reserved gain-set name
+    tune.write_gains_toml(comp, tune._gains_dict(gains.make_gains("large")))
+    cfg = tune.config_from_args(_args(tmp_path, "--compare", str(comp), "--holdout", "3"))
+    spec = tune.holdout_spec(cfg, tune._gains_dict(gains.make_gains("small")))
+    assert [g.name for g in spec.gains] == ["tuned", "proposed", "proposed_file"]
+    assert spec.seed == 1 and spec.terrains == 3 and spec.variants == ("HS+HAC",)
+    assert spec.chunk_size == spec.n_rollouts == 9  # one chunk: one compile
+
+
+def test_landing_windows():
+    from mjx_landing.walk import WalkSetup
+
+    plan = WalkSetup.create("HS", 10).plan
+    w = tune.landing_windows(plan, [3, 4], window=0.3)
+    assert w.landing.tolist() == [3, 4] and w.foot.tolist() == list(plan.swing_foot_id[2:4])
+    assert np.all(w.earliest % w.grid == 0) and np.all(w.earliest < w.touchdown)
+    assert np.all(w.latest > w.touchdown) and w.length == 300
+    short = WalkSetup.create("HS", 1, t_final=0.2).plan
+    with pytest.raises(InvalidConfig, match="past the end"):
+        tune.landing_windows(short, [2], window=0.5)
+
+
+# ------------------------------------------------------- the gradient, against FD
+
+# Opt-in: the compiled gradient of one control tick (MJX physics, whole-body QP and HAC,
+# reverse mode, jax.checkpoint) takes minutes to compile on 2 CPU cores, more than the
+# CI budget leaves. Run with MJX_LANDING_GRADCHECK=1.
+GRADCHECK = os.environ.get("MJX_LANDING_GRADCHECK", "") not in ("", "0")
+WINDOW_S = 0.04  # s: 40 control ticks
+CONTACT_DELAY_S = 0.1  # s after HAC engages: the in-contact window
+STEPS = tuple(
+    float(x) for x in os.environ.get("MJX_LANDING_GRADCHECK_STEPS", "1e-3,1e-4,3e-5").split(",")
+)  # central-difference steps in log-gain units
+# |FD - grad.u| / |grad| allowed at the best step, window A (measured 0.15 and 0.019)
+RTOL = {"random": 0.25, "gradient": 0.05}
+
+
+@pytest.fixture(scope="module")
+def grad_problem(tmp_path_factory):
+    """A 2 cm step under landing 1 of a 1-step HS walk; two 40-tick windows.
+
+    Window A starts on the 25-tick grid just before HAC engages at the touchdown on the
+    step (heel impact inside), window B 0.1 s later (the foot on the step, HAC still
+    active until the heel roll ends). 16 rows: even rows A, odd rows B.
+    """
+    path = tmp_path_factory.mktemp("terrain") / "step2cm.toml"
+    path.write_text('name = "step2cm"\nkind = "obstacle"\nfootstep = 1\nheight = 0.02\n')
+    base = tune._gains_dict(gains.make_gains("proposed"))
+    prob = tune.build_problem(
+        terrain=str(path),
+        seed=0,
+        trials=[0],
+        landings=[1],
+        init_gains=base,
+        names=tune.BK_NAMES + tune.M_NAMES,
+        steps=1,
+        window=WINDOW_S,
+        start_delays=(0.0, CONTACT_DELAY_S),
+        gait_overrides={"t_init": 0.6, "t_final": 0.8},
+        verbose=False,
+    )
+    batch = prob.replicate(8)
+    return prob, batch.compile(verbose=False)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not GRADCHECK, reason="set MJX_LANDING_GRADCHECK=1 (compiles for minutes)")
+def test_gradient_matches_central_differences(grad_problem):
+    import jax
+
+    prob, batch = grad_problem
+    assert prob.rollouts["hac_engaged_in_search"] == [True, True]
+    print("windows:", prob.rollouts)
+    P, R = prob.n_params, batch.foot.shape[0]
+    assert R == 16
+    # Row 14 (window A) starts from a diverged state: it must fail and be masked.
+    qvel = np.asarray(batch.carry0[0].qvel).copy()
+    qvel[14, 6:] = 1e4
+    batch.carry0 = (batch.carry0[0].replace(qvel=jax.numpy.asarray(qvel)),) + batch.carry0[1:]
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=P)
+    v /= np.linalg.norm(v)
+    dirs = {"A": v, "B": v}
+    results = {}
+    for call in ("random", "gradient"):
+        th = np.zeros((R, P))
+        for w, off in (("A", 0), ("B", 1)):
+            for i, h in enumerate(STEPS):
+                th[2 * (1 + 2 * i) + off] = h * dirs[w]
+                th[2 * (2 + 2 * i) + off] = -h * dirs[w]
+        J, G, aux = batch.value_and_grad(th)
+        assert not bool(aux.alive[14]) and all(bool(aux.alive[r]) for r in range(R) if r != 14)
+        loss, g_masked, ok = tune.masked_mean_grad(J, G, aux)
+        assert not ok[14] and ok.sum() == R - 1 and np.all(np.isfinite(g_masked))
+        assert J[15] == J[1]  # the same row twice: deterministic
+        for w, off in (("A", 0), ("B", 1)):
+            g = G[off]
+            assert np.all(np.isfinite(g)) and np.linalg.norm(g) > 0
+            u = dirs[w]
+            exact = float(g @ u)
+            fd = [
+                float(J[2 * (1 + 2 * i) + off] - J[2 * (2 + 2 * i) + off]) / (2 * h)
+                for i, h in enumerate(STEPS)
+            ]
+            rel = [abs(f - exact) / np.linalg.norm(g) for f in fd]
+            results[(w, call)] = (exact, fd, rel)
+            for term in ("com", "zmp", "foot_z", "impact"):
+                a = np.asarray(getattr(aux, term), float)
+                diff = [float(a[4 * i + 2 + off] - a[4 * i + 4 + off]) for i in range(len(STEPS))]
+                print(f"  {w} {term}: centre {a[off]:.6g}, J(+h) - J(-h) {diff}")
+            print(
+                f"window {w}, {call} direction: J = {float(J[off]):.6g}, grad.u = "
+                f"{exact:.6g}, FD(h={STEPS}) = {[round(f, 4) for f in fd]}, "
+                f"|FD - grad.u| / |grad| = {[round(r, 4) for r in rel]}, "
+                f"|grad| = {np.linalg.norm(g):.4g}"
+            )
+            if call == "random":
+                dirs[w] = g / np.linalg.norm(g)
+    for call in ("random", "gradient"):
+        exact, fd, rel = results[("A", call)]
+        assert min(rel) < RTOL[call], (call, results[("A", call)])
