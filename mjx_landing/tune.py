@@ -415,7 +415,8 @@ class WindowAux(NamedTuple):
 
 
 def initial_carry(m, w, d0, row0, vp):
-    """The scan carry of `rollout.make_tick` at a rollout's start (as `make_simulate`)."""
+    """The scan carry of `rollout.make_tick` at a rollout's start (as `make_simulate`):
+    ((split-stepped data, contacts), controller state, metrics, variant)."""
     import jax.numpy as jnp
 
     from mjx_landing import controller as ctl
@@ -428,13 +429,14 @@ def initial_carry(m, w, d0, row0, vp):
         gains_lib.HACGains(*[jnp.asarray(a, dtype) for a in vp.gains]),
     )
     row0 = _cast_rows(row0, dtype)
-    rs = measure_mjx(m, rollout.pre_control(m, d0), w.idx)
+    phys = rollout.split_initial(m, d0)  # (split-stepped data, last step's contacts)
+    rs = measure_mjx(m, phys[0], w.idx)
     st = ctl.initial_ctrl_state(rs)
     refs, _ = ctl.walk_refs(w.sp, row0, rs, st, vp)
     warm = wbc.cold_solution(w.wcfg, w.idx, rs, refs, rollout.COLD_ITERATIONS)
     st = st._replace(warm=warm)
     n_slots = rollout.Monitor(w.idx, w.rcfg, w.swing_foot_id).n_slots
-    return (d0, st, rollout.init_metrics(n_slots, dtype), vp)
+    return (phys, st, rollout.init_metrics(n_slots, dtype), vp)
 
 
 def _cast_rows(rows, dtype):
@@ -454,7 +456,7 @@ def make_advance(w):
 
     def advance(m, carry, rows):
         tick = rollout.make_tick(m, w)
-        rows = _cast_rows(rows, carry[0].qpos.dtype)
+        rows = _cast_rows(rows, carry[0][0].qpos.dtype)
         carry, _ = jax.lax.scan(lambda c, r: (tick(c, r)[0], None), carry, rows)
         return carry
 
@@ -507,8 +509,8 @@ def make_window_loss(w, weights: LossWeights, names: Sequence[str], base: dict, 
     temp = weights.force_temperature
 
     def loss(theta, m, carry, rows, foot):
-        d, st, met, vp = carry
-        dtype = d.qpos.dtype
+        phys, st, met, vp = carry
+        dtype = phys[0].qpos.dtype
         theta = jnp.asarray(theta, dtype)
         vp = vp._replace(gains=theta_to_gains(theta, base, names))
         rows = _cast_rows(rows, dtype)
@@ -521,7 +523,9 @@ def make_window_loss(w, weights: LossWeights, names: Sequence[str], base: dict, 
             carry, s = tick(carry, row)
             a = (carry[2].failure == 0).astype(dtype)
             com_e = (s.com_ref[:2] - s.com[:2]) / L
-            zmp_e = (s.zmp_ref - smooth_zmp(carry[0], w.idx, w.rcfg.ft_sign, W)) / L
+            # carry[0][0]: the split state after the tick; its force/torque readings are
+            # those of the tick's last physics step, its site poses half a step later.
+            zmp_e = (s.zmp_ref - smooth_zmp(carry[0][0], w.idx, w.rcfg.ft_sign, W)) / L
             swinging = row.swing_foot == foot
             rolling = (~swinging) & (row.roll_phase[foot] < 1.0) & hs
             task = (swinging | rolling).astype(dtype)
@@ -538,7 +542,7 @@ def make_window_loss(w, weights: LossWeights, names: Sequence[str], base: dict, 
 
         z = jnp.zeros((), dtype)
         acc0 = (z, z, z, jnp.asarray(-1e4, dtype), z)
-        ((_, _, met_end, _), acc), _ = jax.lax.scan(body, ((d, st, met, vp), acc0), rows)
+        ((_, _, met_end, _), acc), _ = jax.lax.scan(body, ((phys, st, met, vp), acc0), rows)
         com, zmp, fz = acc[0] / n, acc[1] / n, acc[2] / n
         impact = temp * (acc[3] - jnp.log(jnp.asarray(n, dtype)))
         J = weights.com * com + weights.zmp * zmp + weights.foot_z * fz + weights.impact * impact

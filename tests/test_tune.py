@@ -193,9 +193,10 @@ def test_gradient_matches_central_differences(grad_problem):
     P, R = prob.n_params, batch.foot.shape[0]
     assert R == 16
     # Row 14 (window A) starts from a diverged state: it must fail and be masked.
-    qvel = np.asarray(batch.carry0[0].qvel).copy()
+    (d, contact), rest = batch.carry0[0], batch.carry0[1:]  # carry: ((data, contacts), ...)
+    qvel = np.asarray(d.qvel).copy()
     qvel[14, 6:] = 1e4
-    batch.carry0 = (batch.carry0[0].replace(qvel=jax.numpy.asarray(qvel)),) + batch.carry0[1:]
+    batch.carry0 = ((d.replace(qvel=jax.numpy.asarray(qvel)), contact),) + rest
     rng = np.random.default_rng(0)
     v = rng.normal(size=P)
     v /= np.linalg.norm(v)
