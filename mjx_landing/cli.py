@@ -463,9 +463,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_rep.add_argument("dir", help="a sweep output directory")
     p_rep.set_defaults(func=_cmd_report)
 
-    from mjx_landing import doe  # JAX-free at import; JAX only inside its command
+    from mjx_landing import doe, tune  # JAX-free at import; JAX only inside their commands
 
     doe.add_parser(sub)
+    tune.add_parser(sub)
     return parser
 
 
