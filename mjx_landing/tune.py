@@ -873,11 +873,167 @@ def _solver_check(prob: GradProblem, weights: LossWeights, verbose: bool) -> dic
     return {"loss_exact_solver": np.asarray(J).tolist()}
 
 
-def run_tune(cfg: TuneConfig, *, solver_check: bool = False, verbose: bool = True) -> dict:
-    """Tune, write tune.json / tuned_gains.toml / tune.png, return the record (no held-out)."""
+def _better(a: dict, b: dict | None) -> bool:
+    """Whether evaluated iterate `a` beats `b` on the training batch: fewer failed
+    windows first (a loss averaged over other rollouts is not comparable), then a lower
+    mean window loss. A NaN loss (every window failed) never wins."""
+    if not math.isfinite(a["loss"]):
+        return False
+    if b is None:
+        return True
+    if a["n_masked"] != b["n_masked"]:
+        return a["n_masked"] < b["n_masked"]
+    return a["loss"] < b["loss"]
+
+
+def line_scan(value_and_grad, theta, g, steps: Sequence[float], J0, G0, ok0) -> list[dict]:
+    """The training loss along u = -g/|g| (log-gain units) at each step length in `steps`.
+
+    `value_and_grad`: theta (P,) -> (J (R,), G (R, P), WindowAux), as
+    `GradProblem.value_and_grad`. `g`: the tuner's direction (robust mean gradient);
+    `J0` (R,), `G0` (R, P), `ok0` (R,):
+    per-rollout losses, gradients and validity at theta. Each point is the mean over the
+    rollouts valid both at theta and there (so it is comparable with the start), next to
+    the first-order prediction mean(J0) + s mean(G0) . u: where they part, the step is
+    past the scale on which the window loss is smooth (contact events, the QP's active
+    set), or the gradient is wrong.
+    """
+    u = -np.asarray(g, float) / max(float(np.linalg.norm(g)), 1e-30)
+    out = []
+    for s in steps:
+        J, _, aux = value_and_grad(np.asarray(theta, float) + s * u)
+        ok = ok0 & np.asarray(aux.alive, bool) & np.isfinite(J)
+        base = float(np.mean(J0[ok])) if ok.any() else math.nan
+        slope = float(np.mean(G0[ok], axis=0) @ u) if ok.any() else math.nan
+        out.append(
+            {
+                "step": float(s),
+                "loss": float(np.mean(J[ok])) if ok.any() else math.nan,
+                "loss_start": base,
+                "predicted": base + s * slope,
+                "loss_per_rollout": [float(x) for x in J],
+                "predicted_per_rollout": [float(x) for x in J0 + s * (G0 @ u)],
+                "n_valid": int(ok.sum()),
+            }
+        )
+    return out
+
+
+def optimize(
+    value_and_grad,
+    cfg: TuneConfig,
+    base: dict,
+    line_scan_steps: Sequence[float] = (),
+    verbose: bool = True,
+    timings: dict | None = None,
+) -> tuple[list[dict], list[dict], dict]:
+    """Adam with step rejection on the window loss; returns (history, line scan, best).
+
+    `value_and_grad`: theta (P,) -> (J (R,), G (R, P), WindowAux), as
+    `GradProblem.value_and_grad`. Adam (optax `scale_by_adam` after a global-norm clip of
+    the robust mean gradient, `masked_mean_grad`) proposes each iterate; it is evaluated
+    (the value_and_grad call that gives the next gradient) and accepted when it beats the
+    best so far (`_better`). Otherwise the step is rejected: back to the best iterate and
+    its Adam direction, with half the step length, which stays halved. The result is the
+    best iterate, so the training loss cannot end above the start.
+    """
     import jax.numpy as jnp
     import optax
 
+    names = cfg.param_names
+    timings = {} if timings is None else timings
+    opt = optax.chain(optax.clip_by_global_norm(cfg.clip), optax.scale_by_adam())
+    theta = np.zeros(len(names))
+    state = opt.init(jnp.zeros(len(names), jnp.float32))
+    lr = cfg.lr
+    best = None  # the best evaluated record so far
+    best_dir = None  # Adam's direction at the best iterate (unit step length)
+    best_theta = theta
+    step_lr, predicted = None, None
+    history: list[dict] = []
+    scan: list[dict] = []
+    for it in range(cfg.iterations + 1):
+        ti = time.perf_counter()
+        J, G, aux = value_and_grad(theta)
+        loss, g, ok = masked_mean_grad(J, G, aux, robust=True)
+        gnorm = float(np.linalg.norm(g))
+        norms = np.linalg.norm(np.where(np.isfinite(G), G, 0.0), axis=1)
+        # the gradient of the mean loss (no per-rollout capping): first-order predictions
+        g_mean = G[ok].mean(axis=0) if ok.any() else np.zeros(len(names))
+        rec = {
+            "iteration": it,
+            "loss": loss,
+            "loss_terms": {
+                k: float(np.asarray(getattr(aux, k))[ok].mean()) if ok.any() else math.nan
+                for k in ("com", "zmp", "foot_z", "impact")
+            },
+            "loss_per_rollout": [float(x) for x in J],
+            "n_valid": int(ok.sum()),
+            "n_masked": int((~ok).sum()),
+            "theta": [float(x) for x in theta],
+            "gains": gains_from_theta(theta, base, names),
+            "grad": [float(x) for x in g],
+            "grad_of_mean": [float(x) for x in g_mean],
+            "grad_norm": gnorm,
+            "grad_norm_per_rollout": [float(x) for x in norms],
+            # the step that proposed this iterate: its length (log units, per Adam's
+            # unit direction) and the change of the loss its gradient predicted
+            "step_lr": step_lr,
+            "predicted_change": predicted,
+            "change": None if best is None else loss - best["loss"],
+        }
+        rec["accepted"] = _better(rec, best)
+        if it == 0 and line_scan_steps and ok.any():
+            ts = time.perf_counter()
+            scan = line_scan(value_and_grad, theta, g, line_scan_steps, np.asarray(J, float), G, ok)
+            timings["line_scan_s"] = time.perf_counter() - ts
+        if rec["accepted"]:
+            best, best_theta = rec, theta
+            if it < cfg.iterations:
+                d, state = opt.update(jnp.asarray(g, jnp.float32), state)
+                best_dir = -np.asarray(d, float)
+        elif best is not None:
+            lr *= 0.5
+        if best is None:  # iteration 0 failed on every window: nothing to step from
+            rec["lr_next"] = None
+            rec["seconds"] = time.perf_counter() - ti
+            history.append(rec)
+            break
+        rec["lr_next"] = lr if it < cfg.iterations else None
+        if it < cfg.iterations:
+            theta = np.clip(best_theta + lr * best_dir, -cfg.max_log_ratio, cfg.max_log_ratio)
+            step_lr = lr
+            predicted = float(np.asarray(best["grad_of_mean"]) @ (theta - best_theta))
+        rec["seconds"] = time.perf_counter() - ti
+        history.append(rec)
+        if verbose:
+            verdict = "start" if it == 0 else ("accepted" if rec["accepted"] else "rejected")
+            print(
+                f"iteration {it:3d}: loss {loss:.5g} (valid {rec['n_valid']}/{len(J)}), "
+                f"{verdict}, |grad| {gnorm:.3g}, next lr {rec['lr_next']}, "
+                f"{rec['seconds']:.1f} s",
+                flush=True,
+            )
+            for p in scan if it == 0 else ():
+                print(
+                    f"  line scan along -grad: step {p['step']:g}: loss {p['loss']:.5g} "
+                    f"(first order {p['predicted']:.5g}, start {p['loss_start']:.5g})",
+                    flush=True,
+                )
+    if best is None:
+        best = history[0]
+    return history, scan, best
+
+
+def run_tune(
+    cfg: TuneConfig,
+    *,
+    solver_check: bool = False,
+    line_scan_steps: Sequence[float] = (),
+    verbose: bool = True,
+) -> dict:
+    """Tune (`optimize`), write tune.json / tuned_gains.toml / tune.png, return the record
+    (no held-out). `line_scan_steps`: step lengths of the `line_scan` at the start."""
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -897,50 +1053,9 @@ def run_tune(cfg: TuneConfig, *, solver_check: bool = False, verbose: bool = Tru
         verbose=verbose,
     )
     prob.compile(weights=cfg.weights, verbose=verbose)
-    opt = optax.chain(optax.clip_by_global_norm(cfg.clip), optax.adam(cfg.lr))
-    theta = jnp.zeros((len(names),), jnp.float32)
-    state = opt.init(theta)
-    history = []
-    for it in range(cfg.iterations + 1):
-        ti = time.perf_counter()
-        J, G, aux = prob.value_and_grad(np.asarray(theta))
-        loss, g, ok = masked_mean_grad(J, G, aux, robust=True)
-        gnorm = float(np.linalg.norm(g))
-        norms = np.linalg.norm(np.where(np.isfinite(G), G, 0.0), axis=1)
-        rec = {
-            "iteration": it,
-            "loss": loss,
-            "loss_terms": {
-                k: float(np.asarray(getattr(aux, k))[ok].mean()) if ok.any() else math.nan
-                for k in ("com", "zmp", "foot_z", "impact")
-            },
-            "loss_per_rollout": [float(x) for x in J],
-            "n_valid": int(ok.sum()),
-            "n_masked": int((~ok).sum()),
-            "theta": [float(x) for x in np.asarray(theta)],
-            "gains": gains_from_theta(np.asarray(theta, float), prob.base, names),
-            "grad": [float(x) for x in g],
-            "grad_norm": gnorm,
-            "grad_norm_per_rollout": [float(x) for x in norms],
-            "updated": it < cfg.iterations,
-        }
-        if it < cfg.iterations:
-            upd, state = opt.update(jnp.asarray(g, jnp.float32), state, theta)
-            theta = optax.apply_updates(theta, upd)
-            theta = jnp.clip(theta, -cfg.max_log_ratio, cfg.max_log_ratio)
-        rec["seconds"] = time.perf_counter() - ti
-        history.append(rec)
-        if verbose:
-            print(
-                f"iteration {it:3d}: loss {loss:.5g} (valid {rec['n_valid']}/{len(J)}), "
-                f"|grad| {gnorm:.3g}, {rec['seconds']:.1f} s",
-                flush=True,
-            )
-    # The tuned gains: the best evaluated iterate among those with the fewest failures
-    # (the batch is fixed, so the losses of different iterates are comparable).
-    fewest = min(r["n_masked"] for r in history)
-    cand = [r for r in history if r["n_masked"] == fewest and math.isfinite(r["loss"])]
-    best = min(cand, key=lambda r: r["loss"]) if cand else history[0]
+    history, scan, best = optimize(
+        prob.value_and_grad, cfg, prob.base, line_scan_steps, verbose, timings=prob.timings
+    )
     record = {
         "format": "mjx-landing-tune",
         "method": cfg.method,
@@ -961,6 +1076,7 @@ def run_tune(cfg: TuneConfig, *, solver_check: bool = False, verbose: bool = Tru
         },
         "n_rollouts": int(prob.foot.shape[0]),
         "history": history,
+        "line_scan": scan,
         "best_iteration": best["iteration"],
         "tuned_gains": best["gains"],
         "timings": dict(prob.timings),
@@ -989,7 +1105,7 @@ def _provenance(cfg: TuneConfig, best: dict) -> str:
     return (
         f"tuned by mjx-landing tune --method {cfg.method}: {cfg.terrains} terrain(s) of "
         f"{cfg.terrain!r} (seed {cfg.seed}), landing(s) {', '.join(map(str, cfg.landings))}, "
-        f"best of {cfg.iterations} Adam step(s) (iteration {best['iteration']}, "
+        f"best of {cfg.iterations} proposed Adam step(s) (iteration {best['iteration']}, "
         f"window loss {best['loss']:.5g}), start gains {cfg.init!r}"
     )
 
@@ -1023,25 +1139,39 @@ def _write_json(path: Path, obj) -> None:
 
 
 def plot_history(record: dict, path: str | Path) -> Path:
-    """tune.png: loss (and its terms) and gains (relative to the start) vs iteration."""
+    """tune.png: loss (its terms, accepted and rejected iterates, step length), gains
+    (relative to the start) vs iteration, and the line scan when there is one."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     h = record["history"]
-    it = [r["iteration"] for r in h]
-    fig, (a0, a1) = plt.subplots(1, 2, figsize=(11, 4), layout="constrained")
-    a0.plot(it, [r["loss"] for r in h], "k-o", ms=3, label="loss J")
+    scan = record.get("line_scan") or []
+    it = np.array([r["iteration"] for r in h])
+    acc = np.array([bool(r["accepted"]) for r in h])
+    loss = np.array([r["loss"] for r in h], float)
+    fig, axes = plt.subplots(1, 3 if scan else 2, figsize=(16 if scan else 11, 4.2))
+    a0, a1 = axes[0], axes[1]
+    best_so_far = [min(loss[: i + 1][acc[: i + 1]], default=np.nan) for i in range(len(h))]
+    a0.plot(it, best_so_far, "k-", lw=1.2, label="best so far")
+    a0.plot(it[acc], loss[acc], "ko", ms=4, label="accepted")
+    a0.plot(it[~acc], loss[~acc], "rx", ms=6, label="rejected")
     wts = record["config"]["weights"]
     for k, st in zip(("com", "zmp", "foot_z", "impact"), ("--", ":", "-.", "--"), strict=True):
-        a0.plot(it, [wts[k] * r["loss_terms"][k] for r in h], st, label=f"{wts[k]:g} x {k}")
+        a0.plot(it, [wts[k] * r["loss_terms"][k] for r in h], st, lw=0.8, label=f"{wts[k]:g} x {k}")
     a0.xaxis.get_major_locator().set_params(integer=True)
     a0.axvline(record["best_iteration"], color="0.6", lw=0.8)
     a0.set_xlabel("iteration")
     a0.set_ylabel("window loss (mean over valid rollouts)")
-    a0.legend(fontsize=8)
+    a0.legend(fontsize=7, loc="upper left")
     a0.set_title("loss")
+    lr = [r.get("step_lr") for r in h]
+    if any(x is not None for x in lr):
+        a0r = a0.twinx()
+        a0r.step(it, [np.nan if x is None else x for x in lr], "b-", where="mid", lw=0.8)
+        a0r.set_yscale("log")
+        a0r.set_ylabel("step length of the proposal (log-gain units)", color="b", fontsize=8)
     base = record["start_gains"]
     for key in record["params"]:
         n, i = key[0], int(key[1]) - 1
@@ -1050,13 +1180,25 @@ def plot_history(record: dict, path: str | Path) -> Path:
     a1.xaxis.get_major_locator().set_params(integer=True)
     a1.axhline(1.0, color="0.6", lw=0.8)
     a1.set_xlabel("iteration")
-    a1.set_ylabel("gain / start gain")
+    a1.set_ylabel("gain / start gain (evaluated iterate)")
     a1.legend(fontsize=8, ncol=2)
     a1.set_title("gains")
+    if scan:
+        a2 = axes[2]
+        st = [p_["step"] for p_ in scan]
+        a2.plot(st, [p_["loss"] - p_["loss_start"] for p_ in scan], "k-o", ms=4, label="measured")
+        a2.plot(st, [p_["predicted"] - p_["loss_start"] for p_ in scan], "b--", label="first order")
+        a2.axhline(0.0, color="0.6", lw=0.8)
+        a2.set_xscale("log")
+        a2.set_xlabel("step along -gradient (log-gain units)")
+        a2.set_ylabel("loss change from the start gains")
+        a2.legend(fontsize=8)
+        a2.set_title("line scan at the start")
     fig.suptitle(
         f"mjx-landing tune: {record['config']['terrain']}, "
         f"{record['n_rollouts']} window(s) of {record['windows']['ticks']} ticks"
     )
+    fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
@@ -1172,8 +1314,8 @@ def write_markdown(record: dict, path: str | Path, command: str = "") -> Path:
         "",
         f"Command: `{command}`" if command else "",
         "",
-        f"Gradient tuning (`jax.grad` through MJX, the whole-body QP and HAC; Adam, "
-        f"lr {c['lr']}, clip {c['clip']}) of {', '.join(record['params'])} on "
+        f"Gradient tuning (`jax.grad` through MJX, the whole-body QP and HAC; Adam with "
+        f"step rejection, lr {c['lr']}, clip {c['clip']}) of {', '.join(record['params'])} on "
         f"{c['terrains']} terrain(s) of `{c['terrain']}` (seed {c['seed']}), "
         f"{c['style']}+HAC, start gains `{c['init']}`.",
         "",
@@ -1198,20 +1340,50 @@ def write_markdown(record: dict, path: str | Path, command: str = "") -> Path:
         f"{c['weights']['foot_z']:g} foot_z + {c['weights']['impact']:g} impact (the terms "
         "below are unweighted: mean squared errors in cm^2, soft peak force in body weights).",
         "",
-        "| it | loss | com | zmp | foot_z | impact | valid | grad norm | s |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "Each iterate is proposed by an Adam step (length `step`, log-gain units per unit "
+        "Adam direction) from the best iterate so far and evaluated; it is accepted when it "
+        "has fewer failed windows, or as many and a lower loss; otherwise rejected: the next "
+        "proposal goes back to the best iterate with half the step. `predicted`: the change "
+        "of the loss that the gradient (of the mean) at the best iterate predicts for the "
+        "step; `change`: the measured one.",
+        "",
+        "| it | loss | com | zmp | foot_z | impact | valid | grad norm | step | predicted | "
+        "change | verdict | s |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|",
     ]
+
+    def num(x, f=".3g"):
+        return "-" if x is None else format(x, f)
+
     for r in h:
         t = r["loss_terms"]
+        verdict = "start" if r["iteration"] == 0 else ("accepted" if r["accepted"] else "rejected")
         lines.append(
             f"| {r['iteration']} | {r['loss']:.5g} | {t['com']:.4g} | {t['zmp']:.4g} | "
             f"{t['foot_z']:.4g} | {t['impact']:.4g} | {r['n_valid']}/{r['n_valid'] + r['n_masked']}"
-            f" | {r['grad_norm']:.3g} | {r['seconds']:.1f} |"
+            f" | {r['grad_norm']:.3g} | {num(r.get('step_lr'))} | "
+            f"{num(r.get('predicted_change'), '+.3g')} | {num(r.get('change'), '+.3g')} | "
+            f"{verdict} | {r['seconds']:.1f} |"
         )
+    scan = record.get("line_scan") or []
+    if scan:
+        lines += [
+            "",
+            "Line scan at the start gains, along minus the tuner's gradient direction "
+            "(unit vector in log-gain space), mean over the windows valid at both ends:",
+            "",
+            "| step | loss | first-order prediction | change | predicted change |",
+            "|---:|---:|---:|---:|---:|",
+        ]
+        for p_ in scan:
+            lines.append(
+                f"| {p_['step']:g} | {p_['loss']:.5g} | {p_['predicted']:.5g} | "
+                f"{p_['loss'] - p_['loss_start']:+.3g} | "
+                f"{p_['predicted'] - p_['loss_start']:+.3g} |"
+            )
     lines += [
         "",
-        f"Tuned gains: iteration {record['best_iteration']} (the lowest loss among the "
-        "iterates with the fewest failed windows).",
+        f"Tuned gains: iteration {record['best_iteration']} (the best accepted iterate).",
         "",
         "| gain | start | tuned | ratio |",
         "|---|---:|---:|---:|",
@@ -1230,7 +1402,7 @@ def write_markdown(record: dict, path: str | Path, command: str = "") -> Path:
         lines += [
             f"{ho['terrains']} terrain(s) of seed {ho['seed']} (training seed {c['seed']}), "
             f"full {c['steps']}-step rollouts (`experiment.ChunkRunner`), in `{ho['folder']}`. "
-            "`tuned`: the selected iterate; `final`: the last iterate (when it differs).",
+            "`tuned`: the selected (best accepted) iterate.",
             "",
             "| gains | success (Wilson 95 %) | failures | median CoM RMS [cm] | median ZMP RMS "
             "[cm] | median foot z err [cm] | median peak force [N] |",
@@ -1319,6 +1491,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--compare", default=None, help="gains FILE.toml to compare (e.g. from doe)")
     p.add_argument(
+        "--line-scan",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="STEP",
+        help="diagnostic: the training loss along -gradient at these log-gain step lengths, "
+        "at the start gains (tune.json, tune.md)",
+    )
+    p.add_argument(
         "--solver-check",
         action="store_true",
         help="also evaluate the window loss under the exact MJX solver",
@@ -1334,12 +1515,17 @@ def cmd_tune(args: argparse.Namespace) -> int:
     import sys
 
     cfg = config_from_args(args)
+    scan = tuple(getattr(args, "line_scan", None) or ())
+    if not all(_finite(x) and x > 0 for x in scan):
+        raise InvalidConfig(f"--line-scan steps must be positive numbers, got {list(scan)}.")
     t0 = time.perf_counter()
-    record = run_tune(cfg, solver_check=bool(getattr(args, "solver_check", False)))
+    record = run_tune(
+        cfg, solver_check=bool(getattr(args, "solver_check", False)), line_scan_steps=scan
+    )
     out = Path(cfg.out)
     if cfg.holdout > 0:
-        final = record["history"][-1]["gains"]
-        record["holdout"] = evaluate_holdout(cfg, record["tuned_gains"], final)
+        # The best iterate only: the last evaluated one may be a rejected step.
+        record["holdout"] = evaluate_holdout(cfg, record["tuned_gains"])
     record["timings"]["total_s"] = time.perf_counter() - t0
     _write_json(out / "tune.json", record)
     command = shlex.join(["mjx-landing", *sys.argv[1:]]) if sys.argv else ""

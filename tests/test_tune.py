@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import time
 
 import numpy as np
 import pytest
@@ -73,12 +74,18 @@ def test_defaults_and_cli_error_path(tmp_path, capsys):
     assert cfg.terrain == "exp2" and cfg.landings == (3,)  # exp2's first tile landing
     assert cfg.holdout == cfg.terrains and cfg.holdout_seed == cfg.seed + 1
     assert cfg.param_names == ("b1", "b2", "b3", "k1", "k2", "k3")
-    # Through the CLI's error handling: one line on stderr, exit status 2.
-    parser = argparse.ArgumentParser()
-    tune.add_parser(parser.add_subparsers())
-    args = parser.parse_args(["tune", "--terrains", "0", "--out", str(tmp_path)])
-    with pytest.raises(InvalidConfig):
-        args.func(args)
+    # Through the CLI's error handling: one line on stderr, exit status 2, before JAX.
+    for argv, words in (
+        (["--terrains", "0"], "--terrains must be a positive"),
+        (["--line-scan", "0.01", "-1"], "--line-scan steps must be positive"),
+        (["--compare", str(tmp_path / "none.toml")], "does not exist"),
+    ):
+        t0 = time.perf_counter()
+        code = cli.main(["tune", *argv, "--out", str(tmp_path / "o")])
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and words in err and "\n" not in err, (argv, err)
+        assert time.perf_counter() - t0 < 20.0  # nothing compiled
+    assert not (tmp_path / "o").exists()
 
 
 def test_tuned_gains_toml_round_trips_through_table2_loader(tmp_path):
@@ -114,6 +121,56 @@ def test_log_parameterization_and_masking():
     aux = tune.WindowAux(np.array([False] * 4), *([None] * 5))
     loss, grad, ok = tune.masked_mean_grad(J, G, aux)
     assert math.isnan(loss) and not ok.any() and np.all(grad == 0)
+
+
+def _quadratic_with_a_jump(c, jump_at, calls):
+    """A stand-in for GradProblem.value_and_grad: 2 windows, J = |theta - c|^2 plus a
+    jump of 0.5 past theta_0 = jump_at that the gradient cannot see (as a contact event)."""
+
+    def vg(theta):
+        th = np.broadcast_to(np.asarray(theta, float), (2, c.size))
+        calls.append(th[0].copy())
+        J = ((th - c) ** 2).sum(axis=1) + 0.5 * (th[:, 0] > jump_at)
+        G = 2.0 * (th - c)
+        aux = tune.WindowAux(np.ones(2, bool), J, J, J, J, np.full(2, 300.0))
+        return J, G, aux
+
+    return vg
+
+
+def test_optimize_rejects_steps_that_raise_the_loss(tmp_path):
+    cfg = tune.config_from_args(_args(tmp_path, "--iterations", "12", "--lr", "0.4"))
+    base = tune._gains_dict(gains.make_gains("proposed"))
+    c = np.array([0.3, -0.2, 0.1, 0.0, 0.05, -0.1])  # the smooth part's minimum
+    calls = []
+    history, scan, best = tune.optimize(
+        _quadratic_with_a_jump(c, 0.35, calls), cfg, base, (1e-3, 0.1), verbose=False
+    )
+    assert len(history) == cfg.iterations + 1 and len(calls) == len(history) + len(scan)
+    start = history[0]["loss"]
+    assert best["accepted"] and best["loss"] == min(r["loss"] for r in history) < start
+    verdicts = [r["accepted"] for r in history[1:]]
+    assert any(verdicts) and not all(verdicts)  # lr 0.4 overshoots the jump and the minimum
+    best_so_far, lr = start, cfg.lr
+    for prev, r in zip(history, history[1:], strict=False):
+        assert r["accepted"] == (r["loss"] < best_so_far)
+        # a rejection halves the step of the next proposal, an acceptance keeps it
+        lr = lr * (1.0 if r["accepted"] else 0.5)
+        if r["lr_next"] is not None:
+            assert r["lr_next"] == pytest.approx(lr)
+        assert r["step_lr"] == prev["lr_next"]
+        best_so_far = min(best_so_far, r["loss"]) if r["accepted"] else best_so_far
+    # after a rejection the next proposal starts again from the best iterate, along the
+    # same Adam direction, half as far
+    for i in range(1, len(history) - 1):
+        if not history[i]["accepted"]:
+            b = max((r for r in history[:i] if r["accepted"]), key=lambda r: r["iteration"])
+            tb, t1, t2 = (np.asarray(x["theta"]) for x in (b, history[i], history[i + 1]))
+            np.testing.assert_allclose(t2 - tb, 0.5 * (t1 - tb), atol=1e-12)
+    # line scan of a quadratic: first order right at a small step, not at a large one
+    assert [p["step"] for p in scan] == [1e-3, 0.1]
+    assert abs(scan[0]["loss"] - scan[0]["predicted"]) < 1e-5
+    assert scan[1]["loss"] > scan[1]["predicted"]
 
 
 def test_holdout_spec_uses_inline_gain_sets(tmp_path):
