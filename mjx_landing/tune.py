@@ -974,6 +974,11 @@ def optimize(
             "gains": gains_from_theta(theta, base, names),
             "grad": [float(x) for x in g],
             "grad_of_mean": [float(x) for x in g_mean],
+            # whether capping the per-rollout norms (robust) turned the step direction
+            # away from the gradient of the mean loss
+            "cos_grad_vs_grad_of_mean": float(
+                g @ g_mean / max(gnorm * float(np.linalg.norm(g_mean)), 1e-30)
+            ),
             "grad_norm": gnorm,
             "grad_norm_per_rollout": [float(x) for x in norms],
             # the step that proposed this iterate: its length (log units, per Adam's
@@ -1345,11 +1350,12 @@ def write_markdown(record: dict, path: str | Path, command: str = "") -> Path:
         "has fewer failed windows, or as many and a lower loss; otherwise rejected: the next "
         "proposal goes back to the best iterate with half the step. `predicted`: the change "
         "of the loss that the gradient (of the mean) at the best iterate predicts for the "
-        "step; `change`: the measured one.",
+        "step; `change`: the measured one; `cos`: cosine between the tuner's gradient "
+        "(per-rollout norms capped at the median) and the gradient of the mean loss.",
         "",
-        "| it | loss | com | zmp | foot_z | impact | valid | grad norm | step | predicted | "
-        "change | verdict | s |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|",
+        "| it | loss | com | zmp | foot_z | impact | valid | grad norm | cos | step | "
+        "predicted | change | verdict | s |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|",
     ]
 
     def num(x, f=".3g"):
@@ -1361,7 +1367,8 @@ def write_markdown(record: dict, path: str | Path, command: str = "") -> Path:
         lines.append(
             f"| {r['iteration']} | {r['loss']:.5g} | {t['com']:.4g} | {t['zmp']:.4g} | "
             f"{t['foot_z']:.4g} | {t['impact']:.4g} | {r['n_valid']}/{r['n_valid'] + r['n_masked']}"
-            f" | {r['grad_norm']:.3g} | {num(r.get('step_lr'))} | "
+            f" | {r['grad_norm']:.3g} | {num(r.get('cos_grad_vs_grad_of_mean'), '.2f')} | "
+            f"{num(r.get('step_lr'))} | "
             f"{num(r.get('predicted_change'), '+.3g')} | {num(r.get('change'), '+.3g')} | "
             f"{verdict} | {r['seconds']:.1f} |"
         )
