@@ -6,21 +6,36 @@ A from the 25-tick boundary just before HAC engages (the heel impact inside), B 
 later (HAC still acting). Central differences of the same compiled function, at several
 steps, along a random direction and the gradient's, in one vmapped call (every row its
 own theta); a rollout started from a diverged state rides along to check the masking.
-Error = |FD - grad.u| / |grad|. Measured here (CPU, jax 0.10.2), window A:
+Error = |FD - grad.u| / |grad|.
 
-    h            1e-3    1e-4    3e-5
-    random       184     0.15    0.33
-    gradient     183     0.019   0.068
+Measured on the helper's branch (before main's contact-list change of the tick), window A
+(J = 5.17): random 184, 0.15, 0.33 and gradient 183, 0.019, 0.068 at h = 1e-3, 1e-4,
+3e-5; it passed. Measured on this branch (main e0cc9b1 + tune, CPU, jax 0.10.2), it FAILS
+the random-direction assertion (0.37 > 0.25):
 
-At h >= 1e-3 the differences straddle contact events (a bounce or corner sphere touching
-down a physics step earlier): J jumps by ~0.15 (3 % of J = 5.17), mostly in the ZMP term
-(a physical jump: the threshold-free ZMP of the loss jumps too); below, float32
-round-off over 40 stiff ticks takes over (|grad.u| along the random direction is only
-0.19 |grad|). Window B has such a jump within 1e-4 of the start
-gains (within 3e-5 along the gradient: J(+h) - J(-h) ~ 0.035 there), so FD is meaningless
-at every step tried; B is printed, not asserted. No smoothing is applied for the check
-(the tuner averages over terrains and clips per-rollout gradients, masked_mean_grad).
-Run time: setup (compiles) 379 s, the two calls 12 s, on 2 otherwise idle cores.
+    window A (J = 5.227, |grad| = 19.5)   h = 1e-3   1e-4    3e-5
+      random   (grad.u = -13.30)   FD      -33.0     -5.06   -20.6     error 1.01  0.42  0.37
+      gradient (grad.u = +19.51)   FD      +29.1     +108.8  +19.43    error 0.49  4.58  0.004
+    window B (J = 6.143, |grad| = 1.54)
+      random   (grad.u = -1.029)   FD      -0.776    -0.837  -0.874    error 0.16  0.12  0.10
+      gradient (grad.u = +1.539)   FD      +1.096    +0.711  +1.486    error 0.29  0.54  0.034
+
+How noisy: in window A, J(+h) - J(-h) is dominated by the ZMP term, which jumps by 4-6.5
+(unweighted, i.e. 0.04-0.065 in J) at h = 1e-3 and, along the gradient, 1e-4: contact
+events (a corner sphere touching down a physics step earlier) that the pathwise gradient
+does not see. At 3e-5 the random direction's difference (1.2e-3 in J) is still off by
+~4e-4, some 1e-4 of J: float32 round-off amplified over 40 stiff ticks. So in float32
+there is no clean band of steps for window A; the one agreement (0.4 % along the
+gradient at 3e-5) is not matched along the random direction. Window B (in contact, no
+touchdown inside) agrees to 10-16 % along the random direction at every step, 3.4 % along
+the gradient at 3e-5. No smoothing is applied for the check (the tuner averages over
+terrains and caps per-rollout gradient norms at the median, masked_mean_grad).
+
+Run time here, under a concurrent CPU job (nice 15): setup 610 s (window-start prefix
+with its forward compile ~6 min, the gradient compile 4 min), the two calls 154 s; the
+helper measured 379 s and 12 s on 2 otherwise idle cores. The compile of one tick's
+gradient does not shrink with a shorter window or fewer rows (scan and vmap), so no
+version of this check fits CI's budget (~200 s): it stays opt-in.
 """
 
 from __future__ import annotations
@@ -247,6 +262,7 @@ def test_gradient_matches_central_differences(grad_problem):
     prob, batch = grad_problem
     assert prob.rollouts["hac_engaged_in_search"] == [True, True]
     print("windows:", prob.rollouts)
+    print("timings [s]:", {**prob.timings, **batch.timings})
     P, R = prob.n_params, batch.foot.shape[0]
     assert R == 16
     # Row 14 (window A) starts from a diverged state: it must fail and be masked.
