@@ -1,9 +1,10 @@
 """`mjx-landing tune --method grad`: gradient-based tuning of the HAC admittance gains.
 
 The gains of eq. (13), b1..b3 and k1..k3 (optionally m1..m3), are optimized with Adam
-(optax) on a smooth landing objective, differentiated with `jax.grad` through the MJX
-physics, the whole-body controller and the unrolled interior-point QP (`qp.py`: step
-lengths stop_gradient'ed), on a batch of terrains of one preset (Experiment 2 by default).
+(optax) and step rejection on a smooth landing objective, differentiated with `jax.grad`
+through the MJX physics, the whole-body controller and the unrolled interior-point QP
+(`qp.py`: step lengths stop_gradient'ed), on a batch of terrains of one preset
+(Experiment 2 by default).
 
 Parameterization
 ----------------
@@ -71,6 +72,21 @@ gains. Through an impact the per-rollout gradient norms spread over orders of ma
 (stiff contact: see tests/test_tune.py), so each is first scaled down to the batch's
 median norm (`masked_mean_grad(robust=True)`); the mean is clipped to global norm
 ``--clip`` before Adam.
+
+Optimizer
+---------
+Adam's direction (optax `scale_by_adam` after a ``--clip`` global-norm clip of the
+robust mean gradient) times a step length ``--lr`` that lives outside optax, with step
+rejection (`optimize`): each proposed iterate is evaluated by the value_and_grad call
+that also gives its gradient; when it does not beat the best iterate so far (fewer failed
+windows, or as many and a lower mean loss) it is rejected, and the next proposal goes
+back to the best iterate along the same direction with half the step length (halved for
+good). Adam's first steps move every gain by about ``lr`` in log units (the sign of the
+gradient), far beyond the ~1e-4 on which the window loss is smooth (tests/test_tune.py),
+so a plain Adam run follows the loss's jumps as much as its slope; with rejection the
+result, the best iterate, can only be at or below the start on the training windows.
+``--line-scan`` records the training loss along minus the gradient at a few step lengths
+next to its first-order prediction.
 
 Comparison
 ----------
