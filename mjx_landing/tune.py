@@ -1211,6 +1211,8 @@ def plot_history(record: dict, path: str | Path) -> Path:
         a2.plot(st, [p_["predicted"] - p_["loss_start"] for p_ in scan], "b--", label="first order")
         a2.axhline(0.0, color="0.6", lw=0.8)
         a2.set_xscale("log")
+        # symlog: the prediction can be orders of magnitude off (exploding gradients)
+        a2.set_yscale("symlog", linthresh=0.01)
         a2.set_xlabel("step along -gradient (log-gain units)")
         a2.set_ylabel("loss change from the start gains")
         a2.legend(fontsize=8)
