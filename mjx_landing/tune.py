@@ -48,7 +48,11 @@ covers the impact, the admittance transient and the heel roll (0.1 s) with the s
 the double support. The state at the window start is simulated once, without
 gradients, with the start gains and the full MJX solver, and saved; every iteration
 restarts from it. So the gradient is truncated: it ignores how the gains change the
-earlier (flat) landings and what happens after the window. `jax.checkpoint` on each tick
+earlier (flat) landings and what happens after the window. With heel strike, HAC
+integrates only up to the planned touchdown and holds through the heel roll (`hac.py`):
+a window whose contact is detected at or after the planned touchdown (a tile at or below
+the plan) does not depend on the gains at all, and its gradient is exactly zero (2 of 4
+training windows in reports/tune_cpu). `jax.checkpoint` on each tick
 keeps memory to one carry per tick (without it the compile took longer, not shorter).
 
 Cost on CPU (2 cores): one gradient evaluation costs ~10-20 ms per tick and rollout
@@ -71,7 +75,8 @@ counted (``n_masked``) and left out, so a fall can neither give NaN nor pull the
 gains. Through an impact the per-rollout gradient norms spread over orders of magnitude
 (stiff contact: see tests/test_tune.py), so each is first scaled down to the batch's
 median norm (`masked_mean_grad(robust=True)`); the mean is clipped to global norm
-``--clip`` before Adam.
+``--clip`` before Adam. Gain-insensitive windows (zero gradient) count in that median:
+when they are the majority the cap, and so the step direction, is zero.
 
 Optimizer
 ---------
