@@ -619,6 +619,12 @@ class GradProblem:
     def n_params(self) -> int:
         return len(self.names)
 
+    @property
+    def dtype(self):
+        """The float dtype of the saved states (float32; float64 under jax_enable_x64):
+        theta is passed in it, so the gradient is taken in the data's precision."""
+        return self.carry0[0][0].qpos.dtype
+
     def value_and_grad(self, theta):
         import jax
         import jax.numpy as jnp
@@ -626,7 +632,7 @@ class GradProblem:
         if self.fn is None:
             raise RuntimeError("call compile() first")
         R = self.foot.shape[0]
-        th = jnp.broadcast_to(jnp.asarray(theta, jnp.float32), (R, self.n_params))  # (P,)|(R,P)
+        th = jnp.broadcast_to(jnp.asarray(theta, self.dtype), (R, self.n_params))  # (P,)|(R,P)
         (J, aux), g = jax.block_until_ready(
             self.fn(th, self.mx_grad_b, self.carry0, self.rows, self.foot)
         )
@@ -677,7 +683,7 @@ class GradProblem:
         R = self.foot.shape[0]
         import jax.numpy as jnp
 
-        th = jnp.zeros((R, self.n_params), jnp.float32)
+        th = jnp.zeros((R, self.n_params), self.dtype)
         if verbose:
             print(
                 f"compiling the gradient of {R} window(s) of {self.windows.length} ticks ...",
@@ -757,7 +763,8 @@ def build_problem(
     d1 = setup.initial_batch()
     d0 = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (B,) + a.shape), d1)
     vp = jax.tree_util.tree_map(
-        lambda a: jnp.broadcast_to(jnp.asarray(a, jnp.float32), (B,) + np.shape(a)), setup.variant
+        lambda a: jnp.broadcast_to(jnp.asarray(a, d1.qpos.dtype), (B,) + np.shape(a)),
+        setup.variant,
     )
     sched = setup.schedule
     row0 = jax.tree_util.tree_map(lambda a: a[0], sched)
@@ -885,7 +892,7 @@ def _solver_check(prob: GradProblem, weights: LossWeights, verbose: bool) -> dic
     mx_b, in_axes = terrain_lib.batch_model(ex["mx_exact"], ex["tile_ids"], ex["samples_r"])
     fn = jax.jit(jax.vmap(loss, in_axes=(0, in_axes, 0, 0, 0)))
     R = prob.foot.shape[0]
-    th = jnp.zeros((R, prob.n_params), jnp.float32)
+    th = jnp.zeros((R, prob.n_params), prob.dtype)
     if verbose:
         print(
             "solver check: the window loss under the exact MJX solver (compiling) ...", flush=True
