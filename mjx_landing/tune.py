@@ -451,6 +451,13 @@ def initial_carry(m, w, d0, row0, vp):
     )
     row0 = _cast_rows(row0, dtype)
     phys = rollout.split_initial(m, d0)  # (split-stepped data, last step's contacts)
+    # put_data's contact list has int32 geom ids, an MJX step's JAX's default int (int64
+    # under jax_enable_x64): cast, so the scan carry keeps its type (no-op in float32).
+    c = phys[1]
+    phys = (
+        phys[0],
+        c.replace(**{k: getattr(c, k).astype(int) for k in ("geom1", "geom2", "geom")}),
+    )
     rs = measure_mjx(m, phys[0], w.idx)
     st = ctl.initial_ctrl_state(rs)
     refs, _ = ctl.walk_refs(w.sp, row0, rs, st, vp)
