@@ -1,17 +1,17 @@
 """`mjx-landing tune`: argument checks, gain files, and the gradient against finite differences.
 
 The gradient check (opt-in, MJX_LANDING_GRADCHECK=1) differentiates two 40-tick windows
-of a 1-step heel-strike walk with HAC onto a 2 cm step, all 9 gains (log units), float32:
-A from the 25-tick boundary just before HAC engages (the heel impact inside), B 0.1 s
-later (HAC still acting). Central differences of the same compiled function, at several
-steps, along a random direction and the gradient's, in one vmapped call (every row its
-own theta); a rollout started from a diverged state rides along to check the masking.
-Error = |FD - grad.u| / |grad|.
+of a 1-step heel-strike walk with HAC onto a 2 cm step, all 9 gains (log units), float32
+(a float64 variant below): A from the 25-tick boundary just before HAC engages (the heel
+impact inside), B 0.1 s later (HAC still acting). Central differences of the same
+compiled function, at several steps, along a random direction and the gradient's, in one
+vmapped call (every row its own theta); a rollout started from a diverged state rides
+along to check the masking. Error = |FD - grad.u| / |grad|.
 
 Measured on the helper's branch (before main's contact-list change of the tick), window A
 (J = 5.17): random 184, 0.15, 0.33 and gradient 183, 0.019, 0.068 at h = 1e-3, 1e-4,
-3e-5; it passed. Measured on this branch (main e0cc9b1 + tune, CPU, jax 0.10.2), it FAILS
-the random-direction assertion (0.37 > 0.25):
+3e-5; it passed. Measured on this branch (main e0cc9b1 + tune, CPU, jax 0.10.2), float32,
+it FAILS the random-direction assertion (0.37 > 0.25):
 
     window A (J = 5.227, |grad| = 19.5)   h = 1e-3   1e-4    3e-5
       random   (grad.u = -13.30)   FD      -33.0     -5.06   -20.6     error 1.01  0.42  0.37
@@ -31,6 +31,33 @@ touchdown inside) agrees to 10-16 % along the random direction at every step, 3.
 the gradient at 3e-5. No smoothing is applied for the check (the tuner averages over
 terrains and caps per-rollout gradient norms at the median, masked_mean_grad).
 
+float64 (test_gradient_matches_central_differences_float64, jax_enable_x64 in a
+subprocess; same windows and problem, the prefix also in float64; steps 1e-5, 1e-6, 1e-7;
+tolerance 1e-2 of |grad|, set before the run): it FAILS, and shows why. The finite
+differences are clean now: at 1e-6 and 1e-7 they agree to 6 digits in both windows (only
+window A's 1e-5 straddles a contact event: ZMP term jumps by 1.36), so J is smooth there
+and FD is its derivative. The gradient is off by 15-30 %, in both windows:
+
+    float64                     grad.u    FD 1e-5   FD 1e-6    FD 1e-7    error 1e-5  1e-6   1e-7
+    A (J = 5.1565, |grad| = 15.80)
+      random                   -10.778   -733.39   -13.19940  -13.19947        45.7  0.153  0.153
+      gradient                 +15.804   +740.80   +20.59464  +20.59460        45.9  0.303  0.303
+    B (J = 6.1387, |grad| = 1.535)
+      random                   -1.0261   -0.74869  -0.743792  -0.743793       0.181  0.184  0.184
+      gradient                 +1.5347   +1.11603  +1.100830  +1.100830       0.273  0.283  0.283
+
+The cause is qp.py's stop_gradient on the interior-point step lengths, centring sigma,
+rho and the barrier floor: with those removed (a diagnostic run, not the code) the same
+check gives 3.6e-7 / 3.2e-6 (A random, 1e-6 / 1e-7), 1.7e-7 / 1.1e-7 (A gradient), 2.3e-7 /
+6.9e-7 (B random), 5.9e-8 / 1.4e-6 (B gradient): the rest of the chain (MJX physics with
+its one-iteration solver, the controller, HAC, the loss) differentiates exactly. The
+frozen-step derivative is the implicit-function derivative only at convergence; the
+controller runs 5 warm-started iterations a tick, so it is not converged, and over 40
+ticks the missing terms add up to 15-30 % of the directional derivative. Float32's
+window B (grad.u -1.029 against FD -0.78..-0.87) is most likely this error too, not
+noise. Times (2 CPU cores, nice 10, little else running): setup 75 s prefix + 233 s
+gradient compile, the two calls 5.4 s and 5.2 s, 324 s in all.
+
 Run time here, under a concurrent CPU job (nice 15): setup 610 s (window-start prefix
 with its forward compile ~6 min, the gradient compile 4 min), the two calls 154 s; the
 helper measured 379 s and 12 s on 2 otherwise idle cores. The compile of one tick's
@@ -41,9 +68,14 @@ version of this check fits CI's budget (~200 s): it stays opt-in.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -226,15 +258,15 @@ STEPS = tuple(
 RTOL = {"random": 0.25, "gradient": 0.05}
 
 
-@pytest.fixture(scope="module")
-def grad_problem(tmp_path_factory):
+def _build_grad_problem(tmpdir):
     """A 2 cm step under landing 1 of a 1-step HS walk; two 40-tick windows.
 
     Window A starts on the 25-tick grid just before HAC engages at the touchdown on the
     step (heel impact inside), window B 0.1 s later (the foot on the step, HAC still
-    active until the heel roll ends). 16 rows: even rows A, odd rows B.
+    active until the heel roll ends). 16 rows: even rows A, odd rows B. The dtype is
+    JAX's default float (float32; float64 under jax_enable_x64).
     """
-    path = tmp_path_factory.mktemp("terrain") / "step2cm.toml"
+    path = Path(tmpdir) / "step2cm.toml"
     path.write_text('name = "step2cm"\nkind = "obstacle"\nfootstep = 1\nheight = 0.02\n')
     base = tune._gains_dict(gains.make_gains("proposed"))
     prob = tune.build_problem(
@@ -254,17 +286,23 @@ def grad_problem(tmp_path_factory):
     return prob, batch.compile(verbose=False)
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(not GRADCHECK, reason="set MJX_LANDING_GRADCHECK=1 (compiles for minutes)")
-def test_gradient_matches_central_differences(grad_problem):
+@pytest.fixture(scope="module")
+def grad_problem(tmp_path_factory):
+    return _build_grad_problem(tmp_path_factory.mktemp("terrain"))
+
+
+def _fd_check(prob, batch, steps) -> dict:
+    """Central differences at `steps` against grad.u, windows A and B, along a random
+    direction, then (second call) along each window's gradient. Returns
+    {"A/random": {...}, ...} with grad.u, FD per step, |FD - grad.u| / |grad|, J, |grad|,
+    and the two calls' times."""
     import jax
 
-    prob, batch = grad_problem
     assert prob.rollouts["hac_engaged_in_search"] == [True, True]
     print("windows:", prob.rollouts)
     print("timings [s]:", {**prob.timings, **batch.timings})
     P, R = prob.n_params, batch.foot.shape[0]
-    assert R == 16
+    assert R == 16 and len(steps) == 3
     # Row 14 (window A) starts from a diverged state: it must fail and be masked.
     (d, contact), rest = batch.carry0[0], batch.carry0[1:]  # carry: ((data, contacts), ...)
     qvel = np.asarray(d.qvel).copy()
@@ -274,41 +312,130 @@ def test_gradient_matches_central_differences(grad_problem):
     v = rng.normal(size=P)
     v /= np.linalg.norm(v)
     dirs = {"A": v, "B": v}
-    results = {}
+    results, call_s = {}, {}
     for call in ("random", "gradient"):
         th = np.zeros((R, P))
         for w, off in (("A", 0), ("B", 1)):
-            for i, h in enumerate(STEPS):
+            for i, h in enumerate(steps):
                 th[2 * (1 + 2 * i) + off] = h * dirs[w]
                 th[2 * (2 + 2 * i) + off] = -h * dirs[w]
+        t0 = time.perf_counter()
         J, G, aux = batch.value_and_grad(th)
+        call_s[call] = time.perf_counter() - t0
+        assert J.dtype == np.dtype(str(prob.dtype)) and G.dtype == J.dtype
         assert not bool(aux.alive[14]) and all(bool(aux.alive[r]) for r in range(R) if r != 14)
         loss, g_masked, ok = tune.masked_mean_grad(J, G, aux)
         assert not ok[14] and ok.sum() == R - 1 and np.all(np.isfinite(g_masked))
         assert J[15] == J[1]  # the same row twice: deterministic
         for w, off in (("A", 0), ("B", 1)):
-            g = G[off]
+            g = np.asarray(G[off], float)
             assert np.all(np.isfinite(g)) and np.linalg.norm(g) > 0
             u = dirs[w]
             exact = float(g @ u)
             fd = [
                 float(J[2 * (1 + 2 * i) + off] - J[2 * (2 + 2 * i) + off]) / (2 * h)
-                for i, h in enumerate(STEPS)
+                for i, h in enumerate(steps)
             ]
             rel = [abs(f - exact) / np.linalg.norm(g) for f in fd]
-            results[(w, call)] = (exact, fd, rel)
+            terms = {}
             for term in ("com", "zmp", "foot_z", "impact"):
                 a = np.asarray(getattr(aux, term), float)
-                diff = [float(a[4 * i + 2 + off] - a[4 * i + 4 + off]) for i in range(len(STEPS))]
+                diff = [float(a[4 * i + 2 + off] - a[4 * i + 4 + off]) for i in range(len(steps))]
+                terms[term] = {"centre": float(a[off]), "plus_minus_minus": diff}
                 print(f"  {w} {term}: centre {a[off]:.6g}, J(+h) - J(-h) {diff}")
+            results[f"{w}/{call}"] = {
+                "J": float(J[off]),
+                "grad_norm": float(np.linalg.norm(g)),
+                "grad_u": exact,
+                "fd": fd,
+                "rel": rel,
+                "terms": terms,
+            }
             print(
-                f"window {w}, {call} direction: J = {float(J[off]):.6g}, grad.u = "
-                f"{exact:.6g}, FD(h={STEPS}) = {[round(f, 4) for f in fd]}, "
-                f"|FD - grad.u| / |grad| = {[round(r, 4) for r in rel]}, "
-                f"|grad| = {np.linalg.norm(g):.4g}"
+                f"window {w}, {call} direction: J = {float(J[off]):.10g}, grad.u = "
+                f"{exact:.8g}, FD(h={list(steps)}) = {[f'{f:.8g}' for f in fd]}, "
+                f"|FD - grad.u| / |grad| = {[f'{r:.3g}' for r in rel]}, "
+                f"|grad| = {np.linalg.norm(g):.6g}",
+                flush=True,
             )
             if call == "random":
                 dirs[w] = g / np.linalg.norm(g)
+    return {
+        "dtype": str(prob.dtype),
+        "steps": list(steps),
+        "results": results,
+        "timings_s": {
+            **prob.timings,
+            **batch.timings,
+            **{f"call_{k}_s": v for k, v in call_s.items()},
+        },
+    }
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not GRADCHECK, reason="set MJX_LANDING_GRADCHECK=1 (compiles for minutes)")
+def test_gradient_matches_central_differences(grad_problem):
+    prob, batch = grad_problem
+    out = _fd_check(prob, batch, STEPS)
+    assert out["dtype"] == "float32"
     for call in ("random", "gradient"):
-        exact, fd, rel = results[("A", call)]
-        assert min(rel) < RTOL[call], (call, results[("A", call)])
+        r = out["results"][f"A/{call}"]
+        assert min(r["rel"]) < RTOL[call], (call, r)
+
+
+# float64 (jax_enable_x64, process-global: in a subprocess, so no other test changes
+# dtype). Round-off in J is ~1e-12 there (float32's ~4e-4 scaled by eps 2.2e-16 /
+# 1.2e-7), an FD error of ~1e-12 / (2 * 1e-7) = 5e-6 against |grad| ~ 1..20; steps this
+# small are (almost surely) below any contact event's switch. What is left is the gradient's own
+# approximation: the QP's step lengths and centring are stop_gradient'ed (qp.py), exact
+# only at convergence (5 warm-started iterations a tick). Tolerance set before the run:
+# 1e-2 of |grad| at the best step, every window and direction. Measured: it fails, 0.15 to
+# 0.30 at 1e-6 and 1e-7, from those stop_gradients (module docstring).
+STEPS64 = (1e-5, 1e-6, 1e-7)
+RTOL64 = 1e-2
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not GRADCHECK, reason="set MJX_LANDING_GRADCHECK=1 (compiles for minutes)")
+def test_gradient_matches_central_differences_float64(tmp_path):
+    out = tmp_path / "gradcheck64.json"
+    root = Path(__file__).resolve().parents[1]
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]),
+    }
+    steps = ",".join(map(str, STEPS64))
+    cmd = [sys.executable, __file__, "--float64", "--steps", steps, "--out", str(out)]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=7200)
+    print(r.stdout)
+    assert r.returncode == 0, r.stderr[-4000:]
+    res = json.loads(out.read_text())
+    assert res["dtype"] == "float64"
+    bad = {k: v["rel"] for k, v in res["results"].items() if not min(v["rel"]) < RTOL64}
+    assert not bad, bad
+
+
+def _main(argv=None) -> int:
+    """The check in this process, as the float64 test's subprocess runs it."""
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--float64", action="store_true")
+    ap.add_argument("--steps", default=",".join(map(str, STEPS)))
+    ap.add_argument("--out", required=True)
+    a = ap.parse_args(argv)
+    import jax
+
+    if a.float64:
+        jax.config.update("jax_enable_x64", True)
+    steps = tuple(float(x) for x in a.steps.split(","))
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as d:
+        prob, batch = _build_grad_problem(d)
+        res = _fd_check(prob, batch, steps)
+    res["timings_s"]["total_s"] = time.perf_counter() - t0
+    Path(a.out).write_text(json.dumps(res, indent=1))
+    print(json.dumps({k: v["rel"] for k, v in res["results"].items()}), res["timings_s"])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main())
