@@ -47,10 +47,13 @@ and FD is its derivative. The gradient is off by 15-30 %, in both windows:
       gradient                 +1.5347   +1.11603  +1.100830  +1.100830       0.273  0.283  0.283
 
 The cause is qp.py's stop_gradient on the interior-point step lengths, centring sigma,
-rho and the barrier floor: with those removed (a diagnostic run, not the code) the same
-check gives 3.6e-7 / 3.2e-6 (A random, 1e-6 / 1e-7), 1.7e-7 / 1.1e-7 (A gradient), 2.3e-7 /
-6.9e-7 (B random), 5.9e-8 / 1.4e-6 (B gradient): the rest of the chain (MJX physics with
-its one-iteration solver, the controller, HAC, the loss) differentiates exactly. The
+rho and the barrier floor: with those removed (a diagnostic run, qp.lax.stop_gradient
+patched to the identity, not committed) the same check gives 3.6e-7 / 3.2e-6 (A random,
+1e-6 / 1e-7), 1.7e-7 / 1.1e-7 (A gradient), 2.3e-7 / 6.9e-7 (B random), 5.9e-8 / 1.4e-6
+(B gradient): the rest of the chain (MJX physics with
+its one-iteration solver, the controller, HAC, the loss) differentiates exactly. Most of
+it is the step lengths: with only those three stop_gradients removed (sigma, rho and the
+floor kept) it is 0.014 (A random), 0.020 (A gradient), 0.0018 and 0.0012 (B). The
 frozen-step derivative is the implicit-function derivative only at convergence; the
 controller runs 5 warm-started iterations a tick, so it is not converged, and over 40
 ticks the missing terms add up to 15-30 % of the directional derivative. Float32's
