@@ -70,6 +70,8 @@ factorization per iteration, everything dense and branch-free:
 * Gradients: step lengths and sigma are `stop_gradient`'ed (they are non-smooth
   functions of the iterate); the derivative is then that of Newton's method with fixed
   step lengths, which converges to the implicit-function derivative of the solution.
+  `Settings.unrolled_gradient` drops those stop_gradients instead: the exact derivative
+  of the fixed-iteration map, for few unconverged iterations (gradient tuning).
 * No Ruiz equilibration: a Newton step is invariant to diagonal scaling except through
   the start point and the regularization, and on the family the unscaled start point
   converged faster (worst 12/13 vs 13/14 iterations over 200 problems); float32
@@ -207,6 +209,15 @@ class Settings(NamedTuple):
     the new problem (see the module docstring)."""
     aug: float = 1.0
     """Augmented-Lagrangian weight rho A'A in K, relative to mean(diag P)/mean(diag A'A)."""
+    unrolled_gradient: bool = False
+    """Differentiate the fixed-iteration map itself: no `stop_gradient` on the step
+    lengths, the centring parameter, the mu floor and rho. The default (False) gives the
+    derivative of Newton's method with frozen step lengths, which equals the solution's
+    implicit-function derivative only once the iterate has converged; with a few
+    warm-started iterations per control tick (the controller's 5) it is off by 15-30 %
+    over a 40-tick window (tests/test_tune.py, float64 check). True gives the exact
+    derivative of what the unrolled solver computes, as gradient tuning needs; values are
+    the same either way."""
 
 
 # ----------------------------------------------------------------------------- checks
@@ -451,6 +462,11 @@ def _step_length(st: _State, dirn, act):
     return jnp.minimum(_max_step(st.s, dirn[3], act), _max_step(st.z, dirn[2], act))
 
 
+def _stop(s: Settings):
+    """`lax.stop_gradient`, or the identity with ``s.unrolled_gradient`` (see Settings)."""
+    return (lambda x: x) if s.unrolled_gradient else lax.stop_gradient
+
+
 def _ipm_step(d: _Data, st: _State, mu_min, s: Settings, reg, reg_dual, weight_max, first):
     """One Mehrotra predictor-corrector iteration with Gondzio correctors.
 
@@ -467,17 +483,18 @@ def _ipm_step(d: _Data, st: _State, mu_min, s: Settings, reg, reg_dual, weight_m
 
     # Predictor (affine scaling) direction and Mehrotra's centring parameter.
     aff = _direction(d, st, fac, r_d, r_e, r_i, -sz)
-    a = lax.stop_gradient(_step_length(st, aff, act))
+    sg = _stop(s)
+    a = sg(_step_length(st, aff, act))
     ds_a, dz_a = aff[3], aff[2]
     mu_aff = jnp.sum(jnp.where(act, (st.s + a * ds_a) * (st.z + a * dz_a), 0.0)) / n_act
     ratio = mu_aff / jnp.maximum(mu, mu_min)
-    sigma = lax.stop_gradient(jnp.clip(ratio, 0.0, 1.0) ** 3)
+    sigma = sg(jnp.clip(ratio, 0.0, 1.0) ** 3)
     target = jnp.maximum(sigma * mu, mu_min)
 
     # Corrector: centring plus the second-order term, same factorization.
     r_c = jnp.where(act, -sz - ds_a * dz_a + target, 0.0)
     dirn = _direction(d, st, fac, r_d, r_e, r_i, r_c)
-    a = lax.stop_gradient(_step_length(st, dirn, act))
+    a = sg(_step_length(st, dirn, act))
 
     # Gondzio's centrality correctors: move the complementarity products of a point
     # beyond the current step back into [0.1, 10] x target; keep if the step grows.
@@ -489,7 +506,7 @@ def _ipm_step(d: _Data, st: _State, mu_min, s: Settings, reg, reg_dual, weight_m
         corr = jnp.where(act, jnp.maximum(vt - v, -10.0 * target), 0.0)
         extra = _direction(d, st, fac, *zeros, corr)
         trial = tuple(u + e for u, e in zip(dirn, extra, strict=True))
-        a_new = lax.stop_gradient(_step_length(st, trial, act))
+        a_new = sg(_step_length(st, trial, act))
         keep = a_new >= 1.01 * a
         dirn = tuple(jnp.where(keep, t, u) for t, u in zip(trial, dirn, strict=True))
         a = jnp.where(keep, a_new, a)
@@ -645,7 +662,7 @@ def _solve_impl(qp, iterations, warm_start, settings, trace):
     rho = jnp.where(
         (p_scale > 0) & (a_scale > 0), p_scale / jnp.where(a_scale > 0, a_scale, 1.0), 1.0
     )
-    rho = lax.stop_gradient(settings.aug * rho)
+    rho = _stop(settings)(settings.aug * rho)
     d = _Data(
         P=P,
         q=q,
@@ -665,7 +682,7 @@ def _solve_impl(qp, iterations, warm_start, settings, trace):
 
     def floor_of(st):
         mu = jnp.sum(jnp.where(act, st.s * st.z, 0.0)) / n_act
-        return lax.stop_gradient(jnp.maximum(mu_floor * mu, jnp.finfo(dtype).tiny))
+        return _stop(settings)(jnp.maximum(mu_floor * mu, jnp.finfo(dtype).tiny))
 
     if warm_start is None:
         # Scan step 0 computes the cold start from the unit state (see `_ipm_step`).

@@ -741,7 +741,7 @@ def build_problem(
     import jax.numpy as jnp
     from mujoco import mjx
 
-    from mjx_landing import rollout
+    from mjx_landing import rollout, wbc
     from mjx_landing import terrain as terrain_lib
     from mjx_landing.walk import WalkSetup
 
@@ -754,9 +754,15 @@ def build_problem(
         preset, base.plan.footstep_pos, base.plan.footstep_foot
     )
     rcfg = rollout.RolloutConfig(log_every=0)
+    # The controller's QP runs 5 warm-started iterations a tick, not to convergence: its
+    # frozen-step derivative is 15-30 % off over a window (float64 check in
+    # tests/test_tune.py), so the window differentiates the unrolled solver exactly.
+    # The simulated values are the same as with the default controller.
+    wcfg = wbc.WBCConfig(qp_unrolled_gradient=True)
     setup = WalkSetup.create(
-        style, steps, heel_angle_deg, hac=True, gains=hac_gains, m_c=m_c, rcfg=rcfg, **gkw
-    )
+        style, steps, heel_angle_deg, hac=True, gains=hac_gains, m_c=m_c, rcfg=rcfg,
+        wcfg=wcfg, **gkw,
+    )  # fmt: skip
     win = landing_windows(setup.plan, landings, window)
     m_exact, m_grad = _model_variants(m_c, grad_solver_iterations)
     mx = mjx.put_model(m_exact)

@@ -65,10 +65,13 @@ class WBCConfig:
     # 2 nu = 44 inequality rows in the QP they roughly halve the solver's speed (Schur
     # complement of 62 instead of 18 rows), so they are off by default.
     torque_limits_in_qp: bool = False
+    # Exact derivative of the unrolled QP (qp.Settings.unrolled_gradient) for gradient
+    # tuning; the simulated values are the same either way.
+    qp_unrolled_gradient: bool = False
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
-            if name == "torque_limits_in_qp":
+            if name in ("torque_limits_in_qp", "qp_unrolled_gradient"):
                 if not isinstance(value, bool):
                     raise InvalidConfig(f"WBCConfig.{name} must be True or False, got {value!r}.")
             elif name == "qp_iterations":
@@ -257,11 +260,17 @@ def torques(idx: RobotIndex, cfg: WBCConfig, rs: RobotState, z: jax.Array, maps=
     return tau, qdd, f
 
 
+def _qp_settings(cfg: WBCConfig) -> qp_lib.Settings:
+    return qp_lib.Settings(unrolled_gradient=cfg.qp_unrolled_gradient)
+
+
 def cold_solution(
     cfg: WBCConfig, idx: RobotIndex, rs: RobotState, ref: TaskRefs, iterations: int
 ) -> qp_lib.Solution:
     """A cold solve of this tick's QP, to seed the warm starts of the following ticks."""
-    return qp_lib.solve(build_qp(cfg, idx, rs, ref), iterations=iterations)
+    return qp_lib.solve(
+        build_qp(cfg, idx, rs, ref), iterations=iterations, settings=_qp_settings(cfg)
+    )
 
 
 def control(
@@ -283,7 +292,10 @@ def control(
         maps = contact_maps(cfg, rs)
         problem = build_qp(cfg, idx, rs, ref, maps)
     with jax.named_scope("qp_solve"):
-        sol = qp_lib.solve(problem, iterations=cfg.qp_iterations, warm_start=warm_start)
+        sol = qp_lib.solve(
+            problem, iterations=cfg.qp_iterations, warm_start=warm_start,
+            settings=_qp_settings(cfg),
+        )  # fmt: skip
     with jax.named_scope("torques"):
         ok = jnp.all(jnp.isfinite(sol.x))
         sol = jax.tree_util.tree_map(lambda a: jnp.where(ok, a, jnp.zeros_like(a)), sol)

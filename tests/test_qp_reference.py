@@ -100,3 +100,30 @@ def test_gradient_matches_finite_differences_float64():
                 args_m[which] = base - e
                 fd = (fj(*args_p) - fj(*args_m)) / 2e-6
                 assert abs(float(g[i]) - float(fd)) <= 1e-4 * max(1.0, abs(float(fd)))
+
+
+def test_unrolled_gradient_is_exact_for_few_iterations():
+    """With 4 iterations (far from converged) the frozen-step derivative of the default
+    differs from finite differences of what the solver computes; ``unrolled_gradient``
+    matches them, and the values are the same either way."""
+    with jax.enable_x64(True):
+        rng = np.random.default_rng(51)
+        p = _as(wbc_like_problem(rng, n_stance=2), jnp.float64)
+        w = jnp.asarray(rng.normal(size=p.q.shape))
+        exact = qp.Settings(unrolled_gradient=True)
+
+        def f(q, settings):
+            return w @ qp.solve(p._replace(q=q), iterations=4, settings=settings).x
+
+        f_default = jax.jit(lambda q: f(q, None))
+        f_exact = jax.jit(lambda q: f(q, exact))
+        assert float(f_default(p.q)) == float(f_exact(p.q))
+        g_default = jax.jit(jax.grad(lambda q: f(q, None)))(p.q)
+        g_exact = jax.jit(jax.grad(lambda q: f(q, exact)))(p.q)
+        u = jnp.asarray(rng.normal(size=p.q.shape))
+        h = 1e-6
+        fd = float(f_exact(p.q + h * u) - f_exact(p.q - h * u)) / (2 * h)
+        scale = max(1.0, abs(fd))
+        assert abs(float(g_exact @ u) - fd) <= 1e-5 * scale, (float(g_exact @ u), fd)
+        # the frozen-step derivative is not that of 4 iterations (here by far more)
+        assert abs(float(g_default @ u) - fd) > 1e-3 * scale, (float(g_default @ u), fd)

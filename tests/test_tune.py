@@ -33,7 +33,8 @@ terrains and caps per-rollout gradient norms at the median, masked_mean_grad).
 
 float64 (test_gradient_matches_central_differences_float64, jax_enable_x64 in a
 subprocess; same windows and problem, the prefix also in float64; steps 1e-5, 1e-6, 1e-7;
-tolerance 1e-2 of |grad|, set before the run): it FAILS, and shows why. The finite
+tolerance 1e-2 of |grad|, set before the run). First run, with the QP's default
+frozen-step derivative: it FAILED, and showed why. The finite
 differences are clean now: at 1e-6 and 1e-7 they agree to 6 digits in both windows (only
 window A's 1e-5 straddles a contact event: ZMP term jumps by 1.36), so J is smooth there
 and FD is its derivative. The gradient is off by 15-30 %, in both windows:
@@ -60,6 +61,20 @@ ticks the missing terms add up to 15-30 % of the directional derivative. Float32
 window B (grad.u -1.029 against FD -0.78..-0.87) is most likely this error too, not
 noise. Times (2 CPU cores, nice 10, little else running): setup 75 s prefix + 233 s
 gradient compile, the two calls 5.4 s and 5.2 s, 324 s in all.
+
+The fix: `tune.build_problem` now runs the controller with
+`WBCConfig(qp_unrolled_gradient=True)` (`qp.Settings.unrolled_gradient`: no stop_gradient
+in the solver, the exact derivative of the unrolled iterations; the values are the same).
+With it the float64 check PASSES, at the tolerance set before the first run
+(|FD - grad.u| / |grad| at h = 1e-5, 1e-6, 1e-7; 480 s on 2 shared cores):
+
+    A random     34.6 (a contact event within 1e-5)   3.6e-7   3.2e-6
+    A gradient   34.6                                 1.7e-7   1.1e-7
+    B random     0.0044                               2.3e-7   6.9e-7
+    B gradient   0.0138                               5.9e-8   1.4e-6
+
+The float32 check has not been rerun with the fix (its failure is float32 round-off in
+window A, which the fix does not touch).
 
 Run time here, under a concurrent CPU job (nice 15): setup 610 s (window-start prefix
 with its forward compile ~6 min, the gradient compile 4 min), the two calls 154 s; the
@@ -389,11 +404,10 @@ def test_gradient_matches_central_differences(grad_problem):
 # float64 (jax_enable_x64, process-global: in a subprocess, so no other test changes
 # dtype). Round-off in J is ~1e-12 there (float32's ~4e-4 scaled by eps 2.2e-16 /
 # 1.2e-7), an FD error of ~1e-12 / (2 * 1e-7) = 5e-6 against |grad| ~ 1..20; steps this
-# small are (almost surely) below any contact event's switch. What is left is the gradient's own
-# approximation: the QP's step lengths and centring are stop_gradient'ed (qp.py), exact
-# only at convergence (5 warm-started iterations a tick). Tolerance set before the run:
-# 1e-2 of |grad| at the best step, every window and direction. Measured: it fails, 0.15 to
-# 0.30 at 1e-6 and 1e-7, from those stop_gradients (module docstring).
+# small are (almost surely) below any contact event's switch. Tolerance set before the
+# first run: 1e-2 of |grad| at the best step, every window and direction. With the QP's
+# frozen-step derivative it failed (0.15-0.30); with the exact unrolled derivative that
+# tune now uses it passes at 1e-7..3e-6 (module docstring).
 STEPS64 = (1e-5, 1e-6, 1e-7)
 RTOL64 = 1e-2
 
