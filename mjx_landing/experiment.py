@@ -175,6 +175,9 @@ class ChunkRunner:
         self.gait_overrides = dict(gait_overrides or {})
         self.wcfg = wcfg
         self._cache: dict[tuple, _Compiled] = {}
+        # (terrain ref, overrides, steps) -> cache key: a chunk that hits the cache does
+        # not rebuild and hash its MuJoCo model again
+        self._keys: dict[tuple, tuple] = {}
         self.last_logs = None
 
     def _compiled(
@@ -183,11 +186,15 @@ class ChunkRunner:
         """The chunk program and its inputs; with ``compile=False`` everything but the
         compile (``fn`` is then the jitted function, ``compile_s`` NaN, nothing cached):
         for callers that build their own program from the parts, like `bench`."""
+        ref_key = (terrain_ref, json.dumps(overrides, sort_keys=True), steps)
+        if compile and self._keys.get(ref_key) in self._cache:
+            return self._cache[self._keys[ref_key]]
         preset = load_terrain(terrain_ref, overrides)
         m_c, layout, ids = _terrain_model(preset, steps, self.gait_overrides)
         # Keyed by the model, not the preset's name: Experiment 1 and 2 (and any presets
         # that differ only in their draws) share one compiled program.
         key = (_structure_hash(m_c, layout, ids), steps)
+        self._keys[ref_key] = key
         if key in self._cache:
             return self._cache[key]
         rcfg = rollout.RolloutConfig(log_every=self.log_every)
@@ -252,8 +259,11 @@ class ChunkRunner:
             if key not in by_key:
                 preset = load_terrain(ref, json.loads(key[1]))
                 if preset != c.preset:
-                    mine = terrain_structure(preset, int(steps), self.gait_overrides)
-                    if mine != c.structure:
+                    ref_key = (ref, json.dumps(json.loads(key[1]), sort_keys=True), int(steps))
+                    if ref_key not in self._keys:
+                        mine = terrain_structure(preset, int(steps), self.gait_overrides)
+                        self._keys[ref_key] = (mine, int(steps))
+                    if self._keys[ref_key][0] != c.structure:
                         from mjx_landing.exceptions import InvalidConfig
 
                         raise InvalidConfig(
