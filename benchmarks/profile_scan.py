@@ -1,6 +1,7 @@
 """Where the scanned rollout's device time goes, part by part (a script, not a test).
 
-    python benchmarks/profile_scan.py [--batch 8192] [--ticks 200] [--qp-iterations 5 4]
+    python benchmarks/profile_scan.py [--batch 8192] [--ticks 200] \
+        [--variant qp_iterations=5 --variant qp_iterations=4,qp_unroll=4] [--no-trace]
 
 `benchmarks/profile_tick.py` times the parts of a tick as separate programs, which fuse
 differently from the real loop. This script times the real loop instead: the bench's
@@ -14,7 +15,9 @@ bookkeeping, the schedule slice) are "other".
 On a GPU, set XLA_FLAGS=--xla_gpu_enable_command_buffer= so that each kernel is traced
 under its own op rather than inside a CUDA graph. Per QP iteration count it prints the
 wall time of the loop, the physics-only program's time for the same number of physics
-steps, and the share of traced device time per part.
+steps, and the share of traced device time per part, with its kernel launches per tick
+and its costliest ops. A variant is a comma-separated list of `wbc.WBCConfig` fields;
+`--no-trace` only times them (for runs under other XLA flags).
 """
 
 from __future__ import annotations
@@ -60,7 +63,8 @@ def op_parts(hlo_text: str) -> tuple[dict[str, str], dict[str, str]]:
 
 def device_time_by_part(trace_dir: str, parts: dict[str, str]):
     """Seconds of traced device ops per part (GPU: the 'XLA Ops' line; CPU: every
-    thread's thunks, which may overlap), and per op of the part 'other'."""
+    thread's thunks, which may overlap), launches per part, and seconds and launches per
+    (part, op)."""
     from jax.profiler import ProfileData
 
     path = sorted(glob.glob(f"{trace_dir}/**/*.xplane.pb", recursive=True))[-1]
@@ -71,7 +75,8 @@ def device_time_by_part(trace_dir: str, parts: dict[str, str]):
             lines.append((plane.name, line.name, line))
     ops_lines = [ln for p, n, ln in lines if n == "XLA Ops" and "GPU" in p]
     use = ops_lines or [ln for _, _, ln in lines]
-    acc, other = collections.Counter(), collections.Counter()
+    acc, count = collections.Counter(), collections.Counter()
+    per_op, per_op_n = collections.Counter(), collections.Counter()
     for line in use:
         for ev in line.events:
             stats = dict(ev.stats)
@@ -79,25 +84,42 @@ def device_time_by_part(trace_dir: str, parts: dict[str, str]):
             part = parts.get(op, "other") if op is not None else None
             if part is not None:
                 acc[part] += ev.duration_ns * 1e-9
-            if part == "other":
-                other[op] += ev.duration_ns * 1e-9
-    return dict(acc), other
+                count[part] += 1
+                per_op[(part, op)] += ev.duration_ns * 1e-9
+                per_op_n[(part, op)] += 1
+    return dict(acc), count, per_op, per_op_n
+
+
+def parse_variant(text: str) -> dict:
+    """'qp_iterations=4,qp_unroll=4' -> WBCConfig overrides (ints, floats or bools)."""
+    out = {}
+    for item in filter(None, text.split(",")):
+        key, _, val = item.partition("=")
+        low = val.strip().lower()
+        if low in ("true", "false"):
+            out[key.strip()] = low == "true"
+        else:
+            num = float(val)
+            out[key.strip()] = int(num) if num.is_integer() and "." not in val else num
+    return out
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--batch", type=int, default=8192)
     ap.add_argument("--ticks", type=int, default=200)
-    ap.add_argument("--qp-iterations", type=int, nargs="+", default=[5])
+    ap.add_argument("--variant", action="append", default=None,
+                    help="WBCConfig overrides, e.g. qp_iterations=4,qp_unroll=4 (repeat)")
+    ap.add_argument("--no-trace", action="store_true", help="time only, no profiler trace")
     args = ap.parse_args(argv)
     B, T = args.batch, args.ticks
+    variants = args.variant or ["qp_iterations=5"]
     dev = jax.devices()[0]
     print(f"device {dev.platform}:{dev.device_kind}, batch {B}, {T} control ticks", flush=True)
     t_phys = None
-    for it in args.qp_iterations:
-        progs = bench.programs(
-            B, ticks=T, physics_steps=2 * T, wcfg=wbc.WBCConfig(qp_iterations=it)
-        )
+    for text in variants:
+        wcfg = wbc.WBCConfig(**parse_variant(text))
+        progs = bench.programs(B, ticks=T, physics_steps=2 * T, wcfg=wcfg)
         if t_phys is None:
             c = progs.physics.lower(*progs.physics_args).compile()
             jax.block_until_ready(c(*progs.physics_args))
@@ -105,6 +127,16 @@ def main(argv=None):
             jax.block_until_ready(c(*progs.physics_args))
             t_phys = time.perf_counter() - t0
             print(f"physics only, {2 * T} steps: {t_phys:.3f} s", flush=True)
+            if not args.no_trace:
+                pparts, _ = op_parts(c.as_text())
+                with tempfile.TemporaryDirectory() as tmp:
+                    jax.profiler.start_trace(tmp)
+                    jax.block_until_ready(c(*progs.physics_args))
+                    jax.profiler.stop_trace()
+                    pacc, pcount, _, _ = device_time_by_part(tmp, pparts)
+                busy = sum(pacc.values())
+                print(f"  physics only: traced device time {busy:.3f} s, "
+                      f"{sum(pcount.values()) / T:.0f} launches per tick", flush=True)
         t0 = time.perf_counter()
         compiled = progs.full.lower(*progs.full_args).compile()
         compile_s = time.perf_counter() - t0
@@ -112,24 +144,33 @@ def main(argv=None):
         t0 = time.perf_counter()
         jax.block_until_ready(compiled(*progs.full_args))
         wall = time.perf_counter() - t0
+        sim_s = B * T * 1e-3 / wall
+        print(
+            f"\n{text}: compile {compile_s:.0f} s, loop {wall:.3f} s "
+            f"({sim_s:.1f} sim-s/s), physics-only equivalent {t_phys:.3f} s, "
+            f"controller share {1 - t_phys / wall:.0%}", flush=True
+        )
+        if args.no_trace:
+            continue
         parts, names = op_parts(compiled.as_text())
         with tempfile.TemporaryDirectory() as tmp:
             jax.profiler.start_trace(tmp)
             jax.block_until_ready(compiled(*progs.full_args))
             jax.profiler.stop_trace()
-            acc, other = device_time_by_part(tmp, parts)
+            acc, count, per_op, per_op_n = device_time_by_part(tmp, parts)
         total = sum(acc.values()) or float("nan")
-        sim_s = B * T * 1e-3 / wall
-        print(
-            f"\nQP iterations {it}: compile {compile_s:.0f} s, loop {wall:.3f} s "
-            f"({sim_s:.1f} sim-s/s), physics-only equivalent {t_phys:.3f} s, "
-            f"controller share {1 - t_phys / wall:.0%}; traced device time {total:.3f} s"
-        )
+        print(f"  traced device time {total:.3f} s ({1 - total / wall:.0%} of the loop idle), "
+              f"{sum(count.values()) / T:.0f} launches per tick")
         for name in (*PARTS, "other"):
             if name in acc:
-                print(f"  {name:10s} {acc[name]:8.3f} s  {acc[name] / total:6.1%}")
-        for op, sec in other.most_common(6):
-            print(f"    other: {op} {sec:.3f} s  {names.get(op, '')[:100]}")
+                print(f"  {name:10s} {acc[name]:8.3f} s  {acc[name] / total:6.1%}  "
+                      f"{count[name] / T:6.0f} launches/tick")
+        for part in ("qp_solve", "physics", "other"):
+            top = sorted(((s_, k) for k, s_ in per_op.items() if k[0] == part), reverse=True)
+            for sec, key in top[:8]:
+                n = per_op_n[key]
+                print(f"    {part}: {key[1]} {sec:.3f} s, {n / T:.0f}/tick, "
+                      f"{sec / n * 1e6:.1f} us each  {names.get(key[1], '')[-90:]}")
         sys.stdout.flush()
 
 

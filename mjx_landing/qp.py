@@ -209,6 +209,10 @@ class Settings(NamedTuple):
     the new problem (see the module docstring)."""
     aug: float = 1.0
     """Augmented-Lagrangian weight rho A'A in K, relative to mean(diag P)/mean(diag A'A)."""
+    unroll: int = 1
+    """Iterations per step of the solver's `lax.scan` (its `unroll`): values unchanged;
+    more means fewer loop trips and more fusion across iterations on a GPU, and a longer
+    compile."""
     unrolled_gradient: bool = False
     """Differentiate the fixed-iteration map itself: no `stop_gradient` on the step
     lengths, the centring parameter, the mu floor and rho. The default (False) gives the
@@ -731,7 +735,9 @@ def _solve_impl(qp, iterations, warm_start, settings, trace):
         return (st, mu_min), (finish(st) if trace else None)
 
     st0 = st
-    (st, _), history = lax.scan(step, (st, floor_of(st)), jnp.arange(length))
+    (st, _), history = lax.scan(
+        step, (st, floor_of(st)), jnp.arange(length), unroll=max(1, min(settings.unroll, length))
+    )
     sol = finish(st)
     if not trace:
         return sol

@@ -61,6 +61,11 @@ class WBCConfig:
     w_reg_beta: float = 1e-6  # beta in N
     joint_limit_horizon: float = 0.05  # s, joint limits as acceleration bounds
     qp_iterations: int = 5  # interior-point iterations per tick, warm-started (qp.py)
+    # Gondzio correctors per iteration, and how many iterations one step of the solver's
+    # scan runs (qp.Settings.correctors, .unroll): speed knobs, measured by
+    # benchmarks/profile_scan.py.
+    qp_correctors: int = 1
+    qp_unroll: int = 1
     # The paper and the walking issue clip the torque of (3) to the actuator limits; as
     # 2 nu = 44 inequality rows in the QP they roughly halve the solver's speed (Schur
     # complement of 62 instead of 18 rows), so they are off by default.
@@ -74,10 +79,11 @@ class WBCConfig:
             if name in ("torque_limits_in_qp", "qp_unrolled_gradient"):
                 if not isinstance(value, bool):
                     raise InvalidConfig(f"WBCConfig.{name} must be True or False, got {value!r}.")
-            elif name == "qp_iterations":
-                if not isinstance(value, int) or value < 0:
+            elif name in ("qp_iterations", "qp_correctors", "qp_unroll"):
+                low = 1 if name == "qp_unroll" else 0
+                if not isinstance(value, int) or isinstance(value, bool) or value < low:
                     raise InvalidConfig(
-                        f"WBCConfig.qp_iterations must be an integer >= 0, got {value!r}."
+                        f"WBCConfig.{name} must be an integer >= {low}, got {value!r}."
                     )
             elif not (float(value) >= 0.0) or value != value or value == float("inf"):
                 raise InvalidConfig(
@@ -261,7 +267,11 @@ def torques(idx: RobotIndex, cfg: WBCConfig, rs: RobotState, z: jax.Array, maps=
 
 
 def _qp_settings(cfg: WBCConfig) -> qp_lib.Settings:
-    return qp_lib.Settings(unrolled_gradient=cfg.qp_unrolled_gradient)
+    return qp_lib.Settings(
+        correctors=cfg.qp_correctors,
+        unroll=cfg.qp_unroll,
+        unrolled_gradient=cfg.qp_unrolled_gradient,
+    )
 
 
 def cold_solution(

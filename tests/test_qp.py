@@ -272,6 +272,23 @@ def test_vmap_equals_loop_of_single_solves():
         assert np.linalg.norm(xb[i] - xi) <= VMAP_REL_TOL * np.linalg.norm(xi)
 
 
+def test_unrolled_scan_gives_the_same_solution():
+    """Settings.unroll only changes how the iterations are looped, not what they compute:
+    5 warm-started iterations, rolled and fully unrolled, on controller-shaped problems."""
+    problems, _ = wbc_problems(1)
+    batch = as_jax(qpp.stack(problems[:4], F32), F32)
+    cold = jax.vmap(lambda p: qpm.solve(p, iterations=3))(batch)
+
+    def run(unroll):
+        s = qpm.Settings(unroll=unroll)
+        f = jax.jit(jax.vmap(lambda p, w: qpm.solve(p, iterations=5, warm_start=w, settings=s)))
+        return np.asarray(f(batch, cold).x)
+
+    rolled, unrolled = run(1), run(5)
+    assert np.isfinite(rolled).all()
+    np.testing.assert_allclose(unrolled, rolled, rtol=1e-5, atol=1e-6 * np.abs(rolled).max())
+
+
 def test_no_nan_at_zero_one_two_iterations():
     """history[k] is exactly what solve(iterations=k) returns (same function, same
     ops); the traces above are all finite, here k = 0, 1, 2 explicitly."""

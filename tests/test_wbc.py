@@ -123,6 +123,8 @@ def test_joint_limits_as_bounds_and_optional_torque_rows(setup):
     [
         ({"torque_limits_in_qp": 1}, "True or False"),
         ({"qp_iterations": -1}, "qp_iterations"),
+        ({"qp_unroll": 0}, "qp_unroll must be an integer >= 1"),
+        ({"qp_correctors": 1.5}, "qp_correctors"),
         ({"w_com": float("nan")}, "w_com"),
     ],
 )
