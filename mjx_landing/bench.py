@@ -6,6 +6,14 @@ loop (2 kHz physics, 1 kHz whole-body QP, HAC, uneven terrain) in physics steps/
 simulated seconds per wall second, the controller's share of the time, compile time
 (apart) and device memory per rollout. In the same run, MuJoCo C physics on every CPU
 core, so the speed-up is a ratio measured side by side.
+
+With ``--warp`` (needs ``warp-lang``), each row also times MJX's Warp implementation
+(``impl="warp"``) against its JAX implementation on one and the same program: the
+walking scene on a single terrain (Warp's model is not vmapped over terrains here),
+zero torque, from ``home``, and reports the largest qpos difference between the two. The
+closed loop itself stays on the JAX implementation: it reads that implementation's
+contact list and acceleration stage and splits ``mjx.step`` around the controller, and
+it is what gradients go through.
 """
 
 from __future__ import annotations
@@ -83,6 +91,61 @@ def _peak_bytes() -> int | None:
     return None if not stats else int(stats.get("peak_bytes_in_use", 0))
 
 
+def warp_available() -> bool:
+    """Whether MJX's Warp implementation can run here (warp-lang importable)."""
+    import importlib.util
+
+    return importlib.util.find_spec("warp") is not None
+
+
+def same_scene_physics(m_c, B: int, steps: int, impl: str) -> dict:
+    """`steps` MJX steps of B rollouts of the scene `m_c` (one terrain, zero torque,
+    from `home`; rollout i starts i/B mm higher, so the batch is not B copies of one
+    state) with implementation `impl` ("jax" or "warp"), jitted and vmapped the same way
+    for both: compile seconds, steps/s of the second run, final qpos (B, nq)."""
+    import mujoco
+
+    d_c = mujoco.MjData(m_c)
+    mujoco.mj_resetDataKeyframe(m_c, d_c, 0)
+    mujoco.mj_forward(m_c, d_c)
+    mx = mjx.put_model(m_c, impl=impl)
+    d1 = mjx.put_data(m_c, d_c, impl=impl)
+    q0 = jnp.broadcast_to(d1.qpos, (B,) + d1.qpos.shape)
+    q0 = q0.at[:, 2].add(1e-3 * jnp.arange(B, dtype=q0.dtype) / B)
+
+    def run(q):
+        def body(d, _):
+            return mjx.step(mx, d), None
+
+        return jax.lax.scan(body, d1.replace(qpos=q), None, length=steps)[0].qpos
+
+    fn = jax.jit(jax.vmap(run))
+    t0 = time.perf_counter()
+    compiled = fn.lower(q0).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(compiled(q0))  # warm-up (Warp builds its kernels here)
+    t0 = time.perf_counter()
+    q = jax.block_until_ready(compiled(q0))
+    return {
+        "compile_s": compile_s,
+        "steps_per_s": B * steps / (time.perf_counter() - t0),
+        "qpos": np.asarray(q),
+    }
+
+
+def warp_vs_jax(m_c, B: int, steps: int) -> dict:
+    """Row fields: MJX-JAX and MJX-Warp physics on the same single-terrain program."""
+    j = same_scene_physics(m_c, B, steps, "jax")
+    w = same_scene_physics(m_c, B, steps, "warp")
+    return {
+        "same_scene_jax_physics_steps_per_s": j["steps_per_s"],
+        "warp_physics_steps_per_s": w["steps_per_s"],
+        "warp_compile_s": w["compile_s"],
+        "warp_speedup_vs_jax": w["steps_per_s"] / j["steps_per_s"],
+        "warp_vs_jax_max_abs_qpos_diff": float(np.abs(w["qpos"] - j["qpos"]).max()),
+    }
+
+
 def _mujoco_worker(args):
     m, steps = args
     import mujoco
@@ -116,6 +179,7 @@ def run(
     stop_when_flat: bool = True,
     on_row=None,
     wcfg=None,
+    warp: bool = False,
 ) -> list[dict]:
     """Benchmark rows, one per batch size (see module docstring).
 
@@ -161,6 +225,8 @@ def run(
             "mujoco_c_physics_steps_per_s": ref["steps_per_s"],
             "physics_speedup_vs_mujoco_c": phys_rate / ref["steps_per_s"],
         }
+        if warp:
+            row.update(warp_vs_jax(progs.m_c, B, physics_steps))
         rows.append(row)
         print(markdown([row]).splitlines()[-1], flush=True)
         if on_row is not None:
@@ -191,11 +257,29 @@ def markdown(rows: list[dict]) -> str:
             f"{r.get('mujoco_c_physics_steps_per_s', float('nan')):,.0f} "
             f"({r.get('mujoco_c_cores', '')}) |"
         )
-    return head + "\n".join(lines) + "\n"
+    out = head + "\n".join(lines) + "\n"
+    warp_rows = [r for r in rows if "warp_physics_steps_per_s" in r]
+    if warp_rows:
+        out += (
+            "\nMJX Warp vs MJX JAX, physics only, one terrain, same program:\n\n"
+            "| batch | JAX steps/s | Warp steps/s | Warp / JAX | Warp compile [s] | "
+            "max abs qpos diff |\n|---|---|---|---|---|---|\n"
+        )
+        for r in warp_rows:
+            out += (
+                f"| {r['batch']} | {r['same_scene_jax_physics_steps_per_s']:,.0f} | "
+                f"{r['warp_physics_steps_per_s']:,.0f} | {r['warp_speedup_vs_jax']:.2f} | "
+                f"{r['warp_compile_s']:.0f} | {r['warp_vs_jax_max_abs_qpos_diff']:.1e} |\n"
+            )
+    return out
 
 
 def main(
-    quick: bool, json_path: str | None, batches: list[int] | None = None, ticks: int | None = None
+    quick: bool,
+    json_path: str | None,
+    batches: list[int] | None = None,
+    ticks: int | None = None,
+    warp: bool = False,
 ) -> int:
     if batches is None:
         if quick:
@@ -209,7 +293,7 @@ def main(
             with open(json_path, "w") as f:
                 json.dump(rows, f, indent=2)
 
-    rows = run(batches, ticks=ticks, physics_steps=ticks * 2, quick=quick, on_row=save)
+    rows = run(batches, ticks=ticks, physics_steps=ticks * 2, quick=quick, on_row=save, warp=warp)
     print(f"device: {rows[0]['device']}; horizon {ticks} control ticks ({ticks * 2} physics steps)")
     print(markdown(rows))
     return 0

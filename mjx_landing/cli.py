@@ -368,7 +368,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         return _fail("--batch sizes must be positive integers.")
     from mjx_landing import bench
 
-    return bench.main(args.quick, args.json, args.batch, args.ticks)
+    if args.warp and not bench.warp_available():
+        return _fail(
+            "--warp needs MJX's Warp implementation: pip install warp-lang (a GPU build; "
+            "it also runs, slowly, on the CPU), or leave --warp out."
+        )
+    return bench.main(args.quick, args.json, args.batch, args.ticks, warp=args.warp)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -457,6 +462,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_b.add_argument("--json", default=None, help="write the rows as JSON here")
     p_b.add_argument("--batch", type=int, nargs="+", default=None, help="batch sizes")
     p_b.add_argument("--ticks", type=int, default=None, help="control ticks per timed run")
+    p_b.add_argument(
+        "--warp", action="store_true",
+        help="also time MJX's Warp implementation against its JAX one (physics only)",
+    )  # fmt: skip
     p_b.set_defaults(func=_cmd_bench)
 
     p_rep = sub.add_parser("report", help="rebuild table2.md/csv/png from a sweep's results")

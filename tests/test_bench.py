@@ -1,0 +1,35 @@
+"""`mjx_landing.bench`'s Warp comparison: MJX's Warp implementation against its JAX one.
+
+Runs only where warp-lang is installed (not in CI); without it, `bench --warp` must
+refuse with a sentence before compiling anything (tests/test_cli.py style).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mjx_landing import bench, cli
+
+WARP_QPOS_TOL = 1e-4
+"""Largest |qpos_warp - qpos_jax| after 100 steps (50 ms) of the walking scene falling
+from `home`, both float32 and the same solver settings. Measured on the CPU: 1.5e-7
+after 200 steps of this scene (a kernel of a different summation order, not a different
+model)."""
+
+
+@pytest.mark.skipif(bench.warp_available(), reason="warp-lang is installed here")
+def test_bench_warp_without_warp_says_how_to_get_it(capsys):
+    assert cli.main(["bench", "--warp", "--batch", "2"]) != 0
+    err = capsys.readouterr().err.strip()
+    assert "pip install warp-lang" in err and err.count("\n") == 0
+
+
+@pytest.mark.skipif(not bench.warp_available(), reason="needs warp-lang")
+def test_warp_physics_matches_jax_physics():
+    progs = bench.programs(2, ticks=2, physics_steps=4)
+    row = bench.warp_vs_jax(progs.m_c, 2, 100)
+    assert row["warp_physics_steps_per_s"] > 0
+    assert row["warp_vs_jax_max_abs_qpos_diff"] < WARP_QPOS_TOL
+    j = bench.same_scene_physics(progs.m_c, 2, 100, "jax")["qpos"]
+    assert np.isfinite(j).all() and j[0, 2] != j[1, 2]  # the two rollouts differ
