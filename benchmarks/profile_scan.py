@@ -108,8 +108,12 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--batch", type=int, default=8192)
     ap.add_argument("--ticks", type=int, default=200)
-    ap.add_argument("--variant", action="append", default=None,
-                    help="WBCConfig overrides, e.g. qp_iterations=4,qp_unroll=4 (repeat)")
+    ap.add_argument(
+        "--variant",
+        action="append",
+        default=None,
+        help="WBCConfig overrides, e.g. qp_iterations=4,qp_unroll=4 (repeat)",
+    )
     ap.add_argument("--no-trace", action="store_true", help="time only, no profiler trace")
     args = ap.parse_args(argv)
     B, T = args.batch, args.ticks
@@ -135,8 +139,11 @@ def main(argv=None):
                     jax.profiler.stop_trace()
                     pacc, pcount, _, _ = device_time_by_part(tmp, pparts)
                 busy = sum(pacc.values())
-                print(f"  physics only: traced device time {busy:.3f} s, "
-                      f"{sum(pcount.values()) / T:.0f} launches per tick", flush=True)
+                print(
+                    f"  physics only: traced device time {busy:.3f} s, "
+                    f"{sum(pcount.values()) / T:.0f} launches per tick",
+                    flush=True,
+                )
         t0 = time.perf_counter()
         compiled = progs.full.lower(*progs.full_args).compile()
         compile_s = time.perf_counter() - t0
@@ -148,7 +155,8 @@ def main(argv=None):
         print(
             f"\n{text}: compile {compile_s:.0f} s, loop {wall:.3f} s "
             f"({sim_s:.1f} sim-s/s), physics-only equivalent {t_phys:.3f} s, "
-            f"controller share {1 - t_phys / wall:.0%}", flush=True
+            f"controller share {1 - t_phys / wall:.0%}",
+            flush=True,
         )
         if args.no_trace:
             continue
@@ -159,18 +167,24 @@ def main(argv=None):
             jax.profiler.stop_trace()
             acc, count, per_op, per_op_n = device_time_by_part(tmp, parts)
         total = sum(acc.values()) or float("nan")
-        print(f"  traced device time {total:.3f} s ({1 - total / wall:.0%} of the loop idle), "
-              f"{sum(count.values()) / T:.0f} launches per tick")
+        print(
+            f"  traced device time {total:.3f} s ({1 - total / wall:.0%} of the loop idle), "
+            f"{sum(count.values()) / T:.0f} launches per tick"
+        )
         for name in (*PARTS, "other"):
             if name in acc:
-                print(f"  {name:10s} {acc[name]:8.3f} s  {acc[name] / total:6.1%}  "
-                      f"{count[name] / T:6.0f} launches/tick")
+                print(
+                    f"  {name:10s} {acc[name]:8.3f} s  {acc[name] / total:6.1%}  "
+                    f"{count[name] / T:6.0f} launches/tick"
+                )
         for part in ("qp_solve", "physics", "other"):
             top = sorted(((s_, k) for k, s_ in per_op.items() if k[0] == part), reverse=True)
             for sec, key in top[:8]:
                 n = per_op_n[key]
-                print(f"    {part}: {key[1]} {sec:.3f} s, {n / T:.0f}/tick, "
-                      f"{sec / n * 1e6:.1f} us each  {names.get(key[1], '')[-90:]}")
+                print(
+                    f"    {part}: {key[1]} {sec:.3f} s, {n / T:.0f}/tick, "
+                    f"{sec / n * 1e6:.1f} us each  {names.get(key[1], '')[-90:]}"
+                )
         sys.stdout.flush()
 
 

@@ -73,8 +73,13 @@ With it the float64 check PASSES, at the tolerance set before the first run
     B random     0.0044                               2.3e-7   6.9e-7
     B gradient   0.0138                               5.9e-8   1.4e-6
 
-The float32 check has not been rerun with the fix (its failure is float32 round-off in
-window A, which the fix does not touch).
+The float32 check rerun with the fix (session 6, CPU, 331 s) still FAILS, now along the
+gradient: window A, grad.u = +25.24, FD +29.15, -55.49, -31.97 at h = 1e-3, 1e-4, 3e-5,
+errors 0.155, 3.2, 2.3 (tolerance 0.05); the random direction passes (< 0.25). In float32
+the central differences themselves are the noisy side: their sign flips between steps
+(impacts inside the step at 1e-3 and 1e-4, round-off amplified over 40 stiff ticks at
+3e-5), while the same derivative in float64 matches clean FD to 1e-7. The test is kept,
+marked xfail (not strict), so a float32 gradient that starts agreeing shows as XPASS.
 
 Run time here, under a concurrent CPU job (nice 15): setup 610 s (window-start prefix
 with its forward compile ~6 min, the gradient compile 4 min), the two calls 154 s; the
@@ -392,6 +397,11 @@ def _fd_check(prob, batch, steps) -> dict:
 
 @pytest.mark.slow
 @pytest.mark.skipif(not GRADCHECK, reason="set MJX_LANDING_GRADCHECK=1 (compiles for minutes)")
+@pytest.mark.xfail(
+    reason="float32 central differences through an impact have no clean step (module "
+    "docstring: window A along the gradient, 0.155 > 0.05); float64 passes",
+    strict=False,
+)
 def test_gradient_matches_central_differences(grad_problem):
     prob, batch = grad_problem
     out = _fd_check(prob, batch, STEPS)
