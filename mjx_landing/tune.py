@@ -189,6 +189,11 @@ class TuneConfig:
     compare: str | None = None
     compare_gains: dict | None = None
     grad_solver_iterations: int = 1
+    # Gaussian smoothing of the window loss (`smoothed_value_and_grad`): the std of the
+    # log-gain perturbations (0: none), antithetic pairs per window, and the estimator.
+    smooth: float = 0.0
+    smooth_samples: int = 2
+    smooth_estimator: str = "zeroth"
     weights: LossWeights = field(default_factory=LossWeights)
 
     @property
@@ -300,6 +305,18 @@ def config_from_args(args: argparse.Namespace) -> TuneConfig:
         hseed != args.seed or holdout == 0,
         f"--holdout-seed must differ from --seed ({args.seed}) so the held-out terrains are new.",
     )
+    smooth = getattr(args, "smooth", 0.0)
+    smooth_samples = getattr(args, "smooth_samples", 2)
+    estimator = getattr(args, "smooth_estimator", "zeroth")
+    need(_finite(smooth) and smooth >= 0, f"--smooth must be a number >= 0, got {smooth}.")
+    need(
+        smooth_samples >= 1,
+        f"--smooth-samples must be a positive integer, got {smooth_samples}.",
+    )
+    need(
+        estimator in SMOOTH_ESTIMATORS,
+        f"unknown --smooth-estimator {estimator!r}: use {', '.join(SMOOTH_ESTIMATORS)}.",
+    )
     landings = (_default_landing(args.terrain),) if args.landings is None else args.landings
     landings = tuple(int(x) for x in landings)
     n_swings = args.steps + 1  # with the closing step
@@ -338,6 +355,9 @@ def config_from_args(args: argparse.Namespace) -> TuneConfig:
         holdout_seed=int(hseed),
         compare=args.compare,
         compare_gains=compare,
+        smooth=float(smooth),
+        smooth_samples=int(smooth_samples),
+        smooth_estimator=estimator,
     )
 
 
@@ -597,6 +617,74 @@ def masked_mean_grad(loss, grads, aux, robust: bool = False):
         cap = float(np.median(n))
         g = g * np.minimum(1.0, cap / np.maximum(n, 1e-30))[:, None]
     return float(loss[ok].mean()), g.mean(axis=0), ok
+
+
+SMOOTH_ESTIMATORS = ("zeroth", "first")
+
+
+def smoothed_value_and_grad(
+    value_and_grad,
+    R: int,
+    P: int,
+    sigma: float,
+    pairs: int,
+    estimator: str = "zeroth",
+    seed: int = 0,
+    log=None,
+):
+    """The window loss smoothed by Gaussian perturbations of the log gains, and its gradient.
+
+    J_s(theta) = E[J(theta + sigma eps)], eps ~ N(0, I), estimated per window with `pairs`
+    antithetic pairs theta +- sigma eps_k. The eps_k are drawn once (common random
+    numbers), so J_s is one deterministic function of theta and step rejection compares
+    like with like. `value_and_grad` takes (2 pairs R, P) thetas, row r + R j being
+    window r at sample j (`GradProblem.replicate(2 pairs)`). Gradient estimators:
+
+    - "zeroth": sum_k (J(theta + sigma eps_k) - J(theta - sigma eps_k)) eps_k / (2 sigma K),
+      the gradient of J_s (Stein's identity) including the jumps that contact events put
+      into J, which the pathwise gradient never sees;
+    - "first": the mean of the pathwise gradients at the 2K points (`jax.grad`), unbiased
+      for J_s only where J has no jumps.
+
+    Both are computed on every call; `log` (a list) receives, per call, the cosine
+    between them and their norms. Returns theta -> (J_s (R,), G_s (R, P), aux), aux
+    averaged over the samples and alive only where every sample is.
+    """
+    rng = np.random.default_rng(seed)
+    eps = rng.standard_normal((pairs, P))
+    signs = np.concatenate([np.ones(pairs), -np.ones(pairs)])
+    E = np.concatenate([eps, eps])  # (2K, P): sample j perturbs by signs[j] * sigma * E[j]
+
+    def vg(theta):
+        theta = np.asarray(theta, float).reshape(-1)
+        th = theta[None, None, :] + sigma * (signs[:, None] * E)[:, None, :]  # (2K, 1, P)
+        th = np.broadcast_to(th, (2 * pairs, R, P)).reshape(-1, P)
+        J, G, aux = value_and_grad(th)
+        J = np.asarray(J, float).reshape(2 * pairs, R)
+        G = np.asarray(G, float).reshape(2 * pairs, R, P)
+        zeroth = np.einsum("kr,kp->rp", J[:pairs] - J[pairs:], eps) / (2 * sigma * pairs)
+        first = G.mean(axis=0)
+        if log is not None:
+            ok = np.isfinite(zeroth).all() and np.isfinite(first).all()
+            a, b = zeroth.mean(axis=0), first.mean(axis=0)
+            log.append({
+                "cos_zeroth_first": float(a @ b / max(np.linalg.norm(a) * np.linalg.norm(b),
+                                                      1e-30)) if ok else math.nan,
+                "norm_zeroth": float(np.linalg.norm(a)),
+                "norm_first": float(np.linalg.norm(b)),
+            })  # fmt: skip
+
+        def avg(x):
+            x = np.asarray(x).reshape(2 * pairs, R)
+            return x.all(axis=0) if x.dtype == bool else x.mean(axis=0)
+
+        return (
+            J.mean(axis=0),
+            zeroth if estimator == "zeroth" else first,
+            type(aux)(*(avg(v) for v in aux)),
+        )
+
+    return vg
 
 
 @dataclass
@@ -1098,9 +1186,21 @@ def run_tune(
         grad_solver_iterations=cfg.grad_solver_iterations,
         verbose=verbose,
     )
-    prob.compile(weights=cfg.weights, verbose=verbose)
+    smooth_log: list[dict] = []
+    if cfg.smooth > 0:
+        R = prob.foot.shape[0]
+        rep = prob.replicate(2 * cfg.smooth_samples)
+        rep.compile(weights=cfg.weights, verbose=verbose)
+        prob.timings.update(rep.timings)
+        vg = smoothed_value_and_grad(
+            rep.value_and_grad, R, prob.n_params, cfg.smooth, cfg.smooth_samples,
+            cfg.smooth_estimator, seed=cfg.seed, log=smooth_log,
+        )  # fmt: skip
+    else:
+        prob.compile(weights=cfg.weights, verbose=verbose)
+        vg = prob.value_and_grad
     history, scan, best = optimize(
-        prob.value_and_grad, cfg, prob.base, line_scan_steps, verbose, timings=prob.timings
+        vg, cfg, prob.base, line_scan_steps, verbose, timings=prob.timings
     )
     record = {
         "format": "mjx-landing-tune",
@@ -1123,6 +1223,7 @@ def run_tune(
         "n_rollouts": int(prob.foot.shape[0]),
         "history": history,
         "line_scan": scan,
+        "smoothing": smooth_log,
         "best_iteration": best["iteration"],
         "tuned_gains": best["gains"],
         "timings": dict(prob.timings),
@@ -1367,6 +1468,21 @@ def write_markdown(record: dict, path: str | Path, command: str = "") -> Path:
         f"{c['terrains']} terrain(s) of `{c['terrain']}` (seed {c['seed']}), "
         f"{c['style']}+HAC, start gains `{c['init']}`.",
         "",
+        *(
+            [
+                f"Smoothed loss: J_s(theta) = E J(theta + {c['smooth']:g} eps), eps ~ N(0, I) "
+                f"in log-gain units, {c['smooth_samples']} antithetic pair(s) per window drawn "
+                f"once (common random numbers); step direction from the "
+                f"`{c['smooth_estimator']}`-order estimate (zeroth: loss differences along "
+                "eps; first: mean jax.grad at the perturbed gains). Every loss below is J_s. "
+                "Cosine between the two estimates per evaluation: "
+                + ", ".join(f"{r['cos_zeroth_first']:.2f}" for r in record.get("smoothing", []))
+                + ".",
+                "",
+            ]
+            if c.get("smooth", 0) > 0
+            else []
+        ),
         "## Horizon",
         "",
         f"Landing(s) {', '.join(map(str, win['landings']))} (planned touchdown "
@@ -1521,6 +1637,18 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--heel-angle", type=float, default=5.0, help="HS heel-strike angle, deg")
     p.add_argument("--steps", type=int, default=10, help="walking steps per rollout")
     p.add_argument("--clip", type=float, default=1.0, help="gradient global-norm clip")
+    p.add_argument(
+        "--smooth", type=float, default=0.0,
+        help="std of Gaussian log-gain perturbations smoothing the loss (0: none)",
+    )  # fmt: skip
+    p.add_argument(
+        "--smooth-samples", type=int, default=2,
+        help="antithetic perturbation pairs per window (with --smooth)",
+    )  # fmt: skip
+    p.add_argument(
+        "--smooth-estimator", default="zeroth",
+        help="zeroth (loss differences, sees contact jumps) or first (mean jax.grad)",
+    )  # fmt: skip
     p.add_argument(
         "--max-log-ratio",
         type=float,

@@ -171,6 +171,49 @@ def test_tuned_gains_toml_round_trips_through_table2_loader(tmp_path):
         tune.load_gains_file(bad)
 
 
+def _fake_problem(f, grad):
+    """A value_and_grad over (N, P) thetas, as GradProblem's, for a numpy loss."""
+
+    def vg(th):
+        th = np.atleast_2d(np.asarray(th, float))
+        J = np.array([f(t) for t in th])
+        aux = tune.WindowAux(*(np.ones(len(th)) for _ in tune.WindowAux._fields))
+        return J, np.array([grad(t) for t in th]), aux._replace(alive=J < 1e9)
+
+    return vg
+
+
+def test_smoothing_estimators_on_a_quadratic_and_a_jump():
+    """Gaussian smoothing (tune.smoothed_value_and_grad) on losses with known answers:
+    a quadratic (both estimators: its gradient; antithetic pairs make the first-order one
+    exact), and a unit jump at theta_0 = 0, which the pathwise gradient (0 everywhere)
+    never sees and the zeroth-order estimate recovers: d/dtheta_0 E[1(theta_0 + s e > 0)]
+    = phi(0) / s at 0. Tolerances: 4 standard errors of the Monte Carlo mean."""
+    P, R, K, sig = 3, 2, 4000, 0.1
+    c = np.array([0.3, -0.2, 0.5])
+    quad = _fake_problem(lambda t: 0.5 * np.sum((t - c) ** 2), lambda t: t - c)
+    theta = np.array([0.1, 0.1, -0.1])
+    for est in ("zeroth", "first"):
+        log = []
+        vg = tune.smoothed_value_and_grad(quad, R, P, sig, K, est, seed=1, log=log)
+        J, G, aux = vg(theta)
+        assert J.shape == (R,) and G.shape == (R, P) and aux.alive.all()
+        want = theta - c
+        tol = 1e-9 if est == "first" else 4 * np.linalg.norm(want) / np.sqrt(K) + 1e-9
+        np.testing.assert_allclose(G[0], want, atol=tol)
+        np.testing.assert_allclose(J[0], 0.5 * np.sum(want**2) + 0.5 * P * sig**2, rtol=0.1)
+        assert log and log[0]["cos_zeroth_first"] > 0.99
+    jump = _fake_problem(lambda t: float(t[0] > 0), lambda t: np.zeros(P))
+    vg = tune.smoothed_value_and_grad(jump, R, P, sig, K, "zeroth", seed=2)
+    G = vg(np.zeros(P))[1]
+    want0 = 1.0 / (sig * np.sqrt(2 * np.pi))
+    # per pair: |e_0| / (2 s) (std sqrt(1 - 2/pi) / (2 s)); other coordinates: std 1 / (2 s)
+    assert abs(G[0, 0] - want0) < 4 * np.sqrt(1 - 2 / np.pi) / (2 * sig * np.sqrt(K))
+    assert np.abs(G[0, 1:]).max() < 4 * 0.5 / (sig * np.sqrt(K))
+    first = tune.smoothed_value_and_grad(jump, R, P, sig, K, "first", seed=2)(np.zeros(P))[1]
+    assert np.all(first == 0.0)
+
+
 def test_log_parameterization_and_masking():
     import jax.numpy as jnp
 
