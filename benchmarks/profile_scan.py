@@ -90,6 +90,27 @@ def device_time_by_part(trace_dir: str, parts: dict[str, str]):
     return dict(acc), count, per_op, per_op_n
 
 
+def compile_and_time(fn, args):
+    """(compile seconds, seconds of the second run, the compiled program)."""
+    t0 = time.perf_counter()
+    compiled = fn.lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(compiled(*args))
+    t0 = time.perf_counter()
+    jax.block_until_ready(compiled(*args))
+    return compile_s, time.perf_counter() - t0, compiled
+
+
+def traced(compiled, args):
+    """`device_time_by_part` of one more run of `compiled` under jax.profiler."""
+    parts, _ = op_parts(compiled.as_text())
+    with tempfile.TemporaryDirectory() as tmp:
+        jax.profiler.start_trace(tmp)
+        jax.block_until_ready(compiled(*args))
+        jax.profiler.stop_trace()
+        return device_time_by_part(tmp, parts)
+
+
 def parse_variant(text: str) -> dict:
     """'qp_iterations=4,qp_unroll=4' -> WBCConfig overrides (ints, floats or bools)."""
     out = {}
@@ -125,32 +146,17 @@ def main(argv=None):
         wcfg = wbc.WBCConfig(**parse_variant(text))
         progs = bench.programs(B, ticks=T, physics_steps=2 * T, wcfg=wcfg)
         if t_phys is None:
-            c = progs.physics.lower(*progs.physics_args).compile()
-            jax.block_until_ready(c(*progs.physics_args))
-            t0 = time.perf_counter()
-            jax.block_until_ready(c(*progs.physics_args))
-            t_phys = time.perf_counter() - t0
+            _, t_phys, c = compile_and_time(progs.physics, progs.physics_args)
             print(f"physics only, {2 * T} steps: {t_phys:.3f} s", flush=True)
             if not args.no_trace:
-                pparts, _ = op_parts(c.as_text())
-                with tempfile.TemporaryDirectory() as tmp:
-                    jax.profiler.start_trace(tmp)
-                    jax.block_until_ready(c(*progs.physics_args))
-                    jax.profiler.stop_trace()
-                    pacc, pcount, _, _ = device_time_by_part(tmp, pparts)
+                pacc, pcount, _, _ = traced(c, progs.physics_args)
                 busy = sum(pacc.values())
                 print(
                     f"  physics only: traced device time {busy:.3f} s, "
                     f"{sum(pcount.values()) / T:.0f} launches per tick",
                     flush=True,
                 )
-        t0 = time.perf_counter()
-        compiled = progs.full.lower(*progs.full_args).compile()
-        compile_s = time.perf_counter() - t0
-        jax.block_until_ready(compiled(*progs.full_args))
-        t0 = time.perf_counter()
-        jax.block_until_ready(compiled(*progs.full_args))
-        wall = time.perf_counter() - t0
+        compile_s, wall, compiled = compile_and_time(progs.full, progs.full_args)
         sim_s = B * T * 1e-3 / wall
         print(
             f"\n{text}: compile {compile_s:.0f} s, loop {wall:.3f} s "
@@ -160,12 +166,8 @@ def main(argv=None):
         )
         if args.no_trace:
             continue
-        parts, names = op_parts(compiled.as_text())
-        with tempfile.TemporaryDirectory() as tmp:
-            jax.profiler.start_trace(tmp)
-            jax.block_until_ready(compiled(*progs.full_args))
-            jax.profiler.stop_trace()
-            acc, count, per_op, per_op_n = device_time_by_part(tmp, parts)
+        _, names = op_parts(compiled.as_text())
+        acc, count, per_op, per_op_n = traced(compiled, progs.full_args)
         total = sum(acc.values()) or float("nan")
         print(
             f"  traced device time {total:.3f} s ({1 - total / wall:.0%} of the loop idle), "
