@@ -1,0 +1,81 @@
+"""Table II rollouts with another QP iteration count, against a reference run's verdicts.
+
+    python benchmarks/qp_iterations_check.py --terrains 100 --qp-iterations 4 \
+        --out out/qp4 --reference reports/table2_gpu_h200_n500/results.parquet
+
+Fewer warm-started interior-point iterations per control tick make the loop faster
+(`benchmarks/profile_scan.py`); the issue asks that such a lever keep the verdicts. This
+runs `sweeps/table2.toml` at `--terrains` per experiment, in one chunk that mixes both
+experiments, with `WBCConfig(qp_iterations=K, qp_unroll=K)`. It then pairs the rollouts
+with the reference results (same seed, so the same terrain ids) and prints the verdicts
+that differ and the largest metric differences. It is resumable like any sweep.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import pandas as pd  # noqa: E402
+
+METRICS = (
+    "com_error_rms_m",
+    "zmp_error_rms_m",
+    "foot_z_error_m",
+    "foot_placement_error_max_m",
+    "peak_impact_force_n",
+)
+
+
+def compare(ref: pd.DataFrame, new: pd.DataFrame) -> pd.DataFrame:
+    """Rollouts of both, paired by (experiment, variant, trial); prints the summary."""
+    key = ["experiment", "variant", "trial"]
+    m = ref.merge(new, on=key, suffixes=("_ref", "_new"))
+    if not (m["terrain_id_ref"] == m["terrain_id_new"]).all():
+        raise SystemExit("the runs walked different terrains (another seed or preset?)")
+    same = m["success_ref"] == m["success_new"]
+    print(f"{len(m)} paired rollouts, verdicts equal on {int(same.sum())}")
+    cols = key + ["success_ref", "success_new", "failure_mode_ref", "failure_mode_new"]
+    if (~same).any():
+        print(m.loc[~same, cols].to_string(index=False))
+    for c in METRICS:
+        d = (m[f"{c}_new"] - m[f"{c}_ref"]).abs()
+        rel = d / m[f"{c}_ref"].abs()
+        print(f"{c}: reference median {m[f'{c}_ref'].median():.4g}, max |diff| {d.max():.3g}, "
+              f"max relative {rel.max():.3g}")  # fmt: skip
+    return m
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--terrains", type=int, required=True, help="terrains per experiment")
+    ap.add_argument("--qp-iterations", type=int, default=4)
+    ap.add_argument("--out", required=True, help="sweep folder of this run")
+    ap.add_argument("--reference", default=None, help="results.parquet of a reference run")
+    args = ap.parse_args(argv)
+
+    from mjx_landing import experiment, sweep, wbc
+
+    wcfg = wbc.WBCConfig(qp_iterations=args.qp_iterations, qp_unroll=max(1, args.qp_iterations))
+    spec = sweep.load_sweep("sweeps/table2.toml", overrides={"terrains": args.terrains})
+    n = len(spec.experiments) * len(spec.configs()) * args.terrains
+    spec = dataclasses.replace(spec, chunk_size=n, mix_experiments=True)
+    runner = experiment.ChunkRunner(n, wcfg=wcfg)
+    t0 = time.perf_counter()
+    df = sweep.run_sweep(spec, args.out, runner)
+    print(f"{len(df)} rollouts with {args.qp_iterations} QP iterations in "
+          f"{time.perf_counter() - t0:.1f} s", flush=True)  # fmt: skip
+    df.to_parquet(Path(args.out) / "results_qp.parquet")
+    print(df.groupby(["experiment", "variant"])["success"].agg(["sum", "count"]))
+    if args.reference:
+        compare(pd.read_parquet(args.reference), df)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
