@@ -13,7 +13,7 @@ metadata of the compiled HLO. Ops with none of those labels (the scan's own
 bookkeeping, the schedule slice) are "other".
 
 On a GPU, set XLA_FLAGS=--xla_gpu_enable_command_buffer= so that each kernel is traced
-under its own op rather than inside a CUDA graph. Per QP iteration count it prints the
+under its own op rather than inside a CUDA graph. Per variant it prints the
 wall time of the loop, the physics-only program's time for the same number of physics
 steps, and the share of traced device time per part, with its kernel launches per tick
 and its costliest ops. A variant is a comma-separated list of `wbc.WBCConfig` fields;

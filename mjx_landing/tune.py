@@ -1235,7 +1235,11 @@ def run_tune(
     if solver_check:
         ts = time.perf_counter()
         chk = _solver_check(prob, cfg.weights, verbose)
-        chk["loss_grad_solver"] = history[0]["loss_per_rollout"]
+        if cfg.smooth > 0:  # history holds the smoothed loss: take the raw one at the start
+            J0 = rep.value_and_grad(np.zeros(prob.n_params))[0][: prob.foot.shape[0]]
+            chk["loss_grad_solver"] = [float(x) for x in J0]
+        else:
+            chk["loss_grad_solver"] = history[0]["loss_per_rollout"]
         record["solver_mismatch"] = chk
         record["timings"]["solver_check_s"] = time.perf_counter() - ts
         _write_json(out / "tune.json", record)
