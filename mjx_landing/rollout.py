@@ -429,11 +429,24 @@ def make_simulate(w: Walker):
         met = init_metrics(mon.n_slots, dtype)
         xs = jax.tree_util.tree_map(lambda a: a.reshape((T // every, every) + a.shape[1:]), xs)
 
-        def outer(carry, chunk):
-            carry, samples = jax.lax.scan(tick, carry, chunk)
-            return carry, jax.tree_util.tree_map(lambda a: a[-1], samples)
+        carry0 = (phys, st, met, vp)
+        # The inner scan carries the newest sample instead of stacking one per tick and
+        # keeping the last: a stacked output is stored, ~0.4 kB per tick and rollout,
+        # which for a 19.5 s walk (log_every = 0: one period of 19,500 ticks) is 8.6 MB a
+        # rollout, 69 GB for Table II's 8,000 rollouts on one GPU.
+        sample0 = jax.tree_util.tree_map(
+            lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(tick, carry0, row0)[1]
+        )
 
-        ((d, _), st, met, _), log = jax.lax.scan(outer, (phys, st, met, vp), xs)
+        def inner(carry, row):
+            carry, sample = tick(carry[0], row)
+            return (carry, sample), None
+
+        def outer(carry, chunk):
+            (carry, sample), _ = jax.lax.scan(inner, (carry, sample0), chunk)
+            return carry, sample
+
+        ((d, _), st, met, _), log = jax.lax.scan(outer, carry0, xs)
         return met, log, d
 
     return simulate

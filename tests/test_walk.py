@@ -171,3 +171,40 @@ def test_diverged_rollout_does_not_poison_the_batch(short_walk):
     fails = np.asarray(met.failure)
     assert fails[1] != 0 and np.all(fails[[0, 2, 3]] == 0)
     assert np.all(np.isfinite(np.asarray(log.qpos)))
+
+
+def _scan_outputs(jaxpr):
+    """(length, bytes of the stacked outputs) of every scan in a jaxpr, nested ones too."""
+    found = []
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name == "scan":
+            n = eqn.params["num_carry"]
+            ys = eqn.outvars[n:]
+            nbytes = sum(v.aval.size * v.aval.dtype.itemsize for v in ys)
+            found.append((eqn.params["length"], nbytes))
+        for p in eqn.params.values():
+            for sub in p if isinstance(p, tuple | list) else [p]:
+                if isinstance(sub, jax.extend.core.ClosedJaxpr):
+                    found += _scan_outputs(sub.jaxpr)
+                elif isinstance(sub, jax.extend.core.Jaxpr):
+                    found += _scan_outputs(sub)
+    return found
+
+
+def test_rollout_memory_does_not_grow_with_the_horizon():
+    """Without logs (log_every = 0, as sweeps run) no scan stacks a sample per tick: a
+    19.5 s walk stacked ~0.4 kB per tick and rollout (8.6 MB), and Table II's 8,000
+    rollouts ran out of an H100's 80 GB. Traced only, not compiled."""
+    rcfg = rollout.RolloutConfig(log_every=0)
+    s = WalkSetup.create("FF", 1, t_init=0.6, t_final=0.8, rcfg=rcfg)
+    w = s.walker()
+    sched = rollout.pad_schedule(w, s.schedule)
+    T = sched.com_pos.shape[0]
+    d0 = jax.tree_util.tree_map(lambda a: a[0], s.initial_batch(s.idx.q_home[None]))
+    closed = jax.make_jaxpr(rollout.make_simulate(w))(w.m, d0, sched, s.variant)
+    scans = _scan_outputs(closed.jaxpr)
+    assert any(length == T for length, _ in scans)  # the tick scan is there
+    sample = max(b for length, b in scans if length == 1)  # the one log sample
+    assert sample > 0
+    for length, b in scans:
+        assert b <= sample, f"a scan of length {length} stacks {b} bytes (one sample is {sample})"
