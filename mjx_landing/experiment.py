@@ -122,7 +122,10 @@ def variant_batch(jobs: pd.DataFrame) -> ctl.VariantParams:
 
 
 # Device memory one rollout of the chunk program needs, with a 3x margin: the bench
-# measured 0.32 MB per rollout (peak bytes in use / batch) on an H100 at 8192 and 16384.
+# measured 0.32 MB per rollout (peak bytes in use / batch) on an H100 at 8192 and 16384,
+# over 300 ticks. That run still stacked a log sample per tick (0.15 MB of it); since
+# f383b9c the memory no longer grows with the horizon (test_walk), so a 19.5 s walk
+# needs what 300 ticks do.
 BYTES_PER_ROLLOUT = 1_000_000
 # Largest automatic batch. On an H100 the full loop ran 259 simulated s per s at 8192 and
 # 299 at 16384 (`bench`, reports/bench/bench_h100.json); larger was not measured.
