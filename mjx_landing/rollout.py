@@ -431,9 +431,9 @@ def make_simulate(w: Walker):
 
         carry0 = (phys, st, met, vp)
         # The inner scan carries the newest sample instead of stacking one per tick and
-        # keeping the last: a stacked output is stored, ~0.4 kB per tick and rollout,
-        # which for a 19.5 s walk (log_every = 0: one period of 19,500 ticks) is 8.6 MB a
-        # rollout, 69 GB for Table II's 8,000 rollouts on one GPU.
+        # keeping the last: a stacked output is stored, 490 bytes per tick and rollout,
+        # which for a 19.5 s walk (log_every = 0: one period of 19,500 ticks) is about
+        # 9.5 MB a rollout; Table II's 8,000 rollouts asked an H100 for 69 GiB.
         sample0 = jax.tree_util.tree_map(
             lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(tick, carry0, row0)[1]
         )

@@ -193,8 +193,8 @@ def _scan_outputs(jaxpr):
 
 def test_rollout_memory_does_not_grow_with_the_horizon():
     """Without logs (log_every = 0, as sweeps run) no scan stacks a sample per tick: a
-    19.5 s walk stacked ~0.4 kB per tick and rollout (8.6 MB), and Table II's 8,000
-    rollouts ran out of an H100's 80 GB. Traced only, not compiled."""
+    19.5 s walk stacked 490 bytes per tick and rollout (about 9.5 MB), and Table II's
+    8,000 rollouts ran out of an H100's 80 GB. Traced only, not compiled."""
     rcfg = rollout.RolloutConfig(log_every=0)
     s = WalkSetup.create("FF", 1, t_init=0.6, t_final=0.8, rcfg=rcfg)
     w = s.walker()
