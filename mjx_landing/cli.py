@@ -176,6 +176,43 @@ def _start_cluster(cluster, args: argparse.Namespace) -> None:
         parallel.init_distributed(cluster)
 
 
+def _chunking(spec, out, chunk_size: int | None, on_gpu: bool, n_local: int):
+    """The spec with the chunk size and experiment mixing this run uses: a resumed
+    folder's own (the job order depends on them), else the accelerator's batch and one
+    program across experiments on a GPU. ``chunk_size`` is --chunk-size (None: not given);
+    it restarts a folder where nothing has been computed yet (after running out of
+    device memory, say)."""
+    import dataclasses
+
+    from mjx_landing import experiment, sweep
+
+    stored = sweep._read_sweep_json(out)
+    if stored is not None and chunk_size is not None:
+        if not sweep.has_shards(out):
+            stored = None  # nothing computed yet: a new --chunk-size starts afresh
+    if stored is not None and stored.get("fingerprint") == spec.fingerprint:
+        # a resumed sweep keeps its chunks (the job order depends on them)
+        spec = dataclasses.replace(spec, chunk_size=int(stored["chunk_size"]))
+    elif on_gpu and chunk_size is None:
+        # A preset's chunk size is sized for a CPU; an accelerator wants thousands.
+        auto = experiment.auto_batch_size() * n_local
+        if auto > spec.chunk_size:
+            spec = dataclasses.replace(spec, chunk_size=auto)
+            print(f"chunks of up to {auto} rollouts on this device (--chunk-size sets it)")
+    if (
+        on_gpu
+        and stored is None
+        and not spec.mix_experiments
+        and len(spec.experiments) > 1
+        and experiment.experiments_share_program(spec)
+    ):
+        # One batch across experiments (Table II's exp1 and exp2 run the same program):
+        # 1,000 terrains per cell are one chunk of 8,000, not two half-size ones.
+        spec = dataclasses.replace(spec, mix_experiments=True)
+        print("chunks mix experiments (their terrains share one program)")
+    return spec
+
+
 def _run_sweep_cmd(spec, out, args, title: str, cluster) -> int:
     """Shared by `table2` and `sweep`: run or resume (this worker's chunks), then write
     the results and the report (process 0, or the last independent worker)."""
@@ -199,29 +236,7 @@ def _run_sweep_cmd(spec, out, args, title: str, cluster) -> int:
     n_local = len(jax.local_devices())
     who = f", worker {pid} of {n}" if n > 1 else ""
     print(f"device: {_device_kind()} ({n_local} local device(s){who})", flush=True)
-    import dataclasses
-
-    stored = sweep._read_sweep_json(out)
-    if stored is not None and stored.get("fingerprint") == spec.fingerprint:
-        # a resumed sweep keeps its chunks (the job order depends on them)
-        spec = dataclasses.replace(spec, chunk_size=int(stored["chunk_size"]))
-    elif on_gpu and getattr(args, "chunk_size", None) is None:
-        # A preset's chunk size is sized for a CPU; an accelerator wants thousands.
-        auto = experiment.auto_batch_size() * n_local
-        if auto > spec.chunk_size:
-            spec = dataclasses.replace(spec, chunk_size=auto)
-            print(f"chunks of up to {auto} rollouts on this device (--chunk-size sets it)")
-    if (
-        on_gpu
-        and stored is None
-        and not spec.mix_experiments
-        and len(spec.experiments) > 1
-        and experiment.experiments_share_program(spec)
-    ):
-        # One batch across experiments (Table II's exp1 and exp2 run the same program):
-        # 1,000 terrains per cell are one chunk of 8,000, not two half-size ones.
-        spec = dataclasses.replace(spec, mix_experiments=True)
-        print("chunks mix experiments (their terrains share one program)")
+    spec = _chunking(spec, out, getattr(args, "chunk_size", None), on_gpu, n_local)
     # Compile for the largest chunk only: one terrain per experiment needs 4, not 64.
     biggest = sweep.largest_chunk(spec)
     runner = experiment.ChunkRunner(biggest, wcfg=spec.wbc_config())

@@ -48,7 +48,7 @@ Output folder of :func:`run_sweep`:
   of the canonical spec JSON (without ``description``, ``chunk_size`` and
   ``mix_experiments``) and the engine version. A folder holding another fingerprint is
   refused; the same one resumes (with the chunk size and ``mix_experiments`` stored here,
-  as the job order depends on them).
+  as the job order depends on them, unless no shard is saved yet: then this run's).
 - ``shards/chunk_{i:05d}.parquet``: the job columns plus the metrics of chunk ``i``,
   sorted by job, written atomically; its schema metadata ``mjx_landing.shard`` records
   the fingerprint, chunk index, row count and the seconds ``run_chunk`` took.
@@ -920,10 +920,21 @@ def _check_worker(process_id: Any, num_processes: Any) -> tuple[int, int]:
     return int(process_id), int(num_processes)
 
 
+def _out_of_memory(e: BaseException) -> bool:
+    """Whether ``e`` is an accelerator's out-of-memory error (XLA's RESOURCE_EXHAUSTED)."""
+    text = str(e)
+    return "RESOURCE_EXHAUSTED" in text or "out of memory" in text.lower()
+
+
 def worker_chunks(n_chunks: int, process_id: int = 0, num_processes: int = 1) -> list[int]:
     """The chunk indices worker ``process_id`` of ``num_processes`` runs: ``i % n == id``."""
     pid, n = _check_worker(process_id, num_processes)
     return list(range(pid, int(n_chunks), n))
+
+
+def has_shards(out: Path) -> bool:
+    """Whether any chunk of the sweep in ``out`` has been saved."""
+    return any((out / "shards").glob("chunk_*.parquet"))
 
 
 def _resolve(
@@ -934,6 +945,12 @@ def _resolve(
     stored = _read_sweep_json(out)
     _refuse_other_sweep(out, stored, spec)
     c = _check_chunk_size(spec.chunk_size if chunk_size is None else chunk_size)
+    if stored is not None and not has_shards(out):
+        mix = bool((stored.get("spec") or {}).get("mix_experiments", False))
+        if stored.get("chunk_size") != c or mix != spec.mix_experiments:
+            # Nothing computed yet (e.g. the first chunk ran out of device memory): no
+            # job order to keep, so this call's chunk size and mixing start afresh.
+            stored = None
     if stored is not None and stored.get("chunk_size") != c:
         old = _check_chunk_size(stored.get("chunk_size"))
         if chunk_size is not None:
@@ -1114,6 +1131,19 @@ def run_chunks(
             f"{command or _command_line()}",
             file=sys.stderr,
         )
+        if _out_of_memory(e):
+            # Resuming as is would run out of memory again.
+            print(
+                f"the chunk of up to {c} rollouts did not fit in device memory: resume "
+                f"with a smaller one (--chunk-size {max(1, c // 2)}, or chunk_size in the "
+                "sweep file)"
+                + (
+                    "."
+                    if saved == 0
+                    else f"; as {saved} chunk(s) are saved with this size, use another --out."
+                ),
+                file=sys.stderr,
+            )
         raise
     pbar.close()
     missing = (

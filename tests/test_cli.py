@@ -107,3 +107,18 @@ def test_compile_cache_location(monkeypatch, tmp_path):
     monkeypatch.delenv("MJX_LANDING_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
     assert cli.compile_cache_dir() == str(tmp_path / "x" / "mjx-landing" / "xla")
+
+
+def test_a_new_chunk_size_restarts_a_folder_with_nothing_saved(tmp_path):
+    """After the first chunk ran out of device memory, `--chunk-size` takes effect (no
+    shard, no job order to keep); once a shard is saved the folder keeps its own."""
+    from mjx_landing import sweep
+
+    spec = sweep.load_sweep("table2", overrides={"terrains": 2, "chunk_size": 16})
+    out = tmp_path / "o"
+    sweep.prepare_sweep(spec, out)  # what a run writes before its first chunk
+    assert cli._chunking(spec, out, None, False, 1).chunk_size == 16
+    small = sweep.load_sweep("table2", overrides={"terrains": 2, "chunk_size": 4})
+    assert cli._chunking(small, out, 4, False, 1).chunk_size == 4
+    (out / "shards" / "chunk_00000.parquet").write_bytes(b"")  # a shard is saved
+    assert cli._chunking(small, out, 4, False, 1).chunk_size == 16

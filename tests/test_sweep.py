@@ -545,3 +545,40 @@ def test_provenance_helpers():
     assert isinstance(h, str) and h
     env = sweep.environment_meta()
     assert {"python", "numpy", "pandas", "jax", "mujoco"} <= set(env)
+
+
+def test_out_of_memory_says_to_use_a_smaller_chunk_and_it_can(spec, tmp_path, capsys):
+    """The first chunk does not fit on the device: resuming as is would fail again, so
+    the message names a smaller chunk size, and a folder with nothing saved takes it."""
+
+    def oom(jobs):
+        raise RuntimeError("RESOURCE_EXHAUSTED: Out of memory while trying to allocate 68.89GiB")
+
+    with pytest.raises(RuntimeError, match="RESOURCE_EXHAUSTED"):
+        sweep.run_sweep(spec, tmp_path, oom, progress=False, command="mjx-landing table2")
+    err = capsys.readouterr().err
+    assert "0 chunk(s)" in err and "did not fit in device memory" in err
+    assert "--chunk-size 4" in err and "another --out" not in err  # chunks of 8
+    assert json.loads((tmp_path / "sweep.json").read_text())["chunk_size"] == 8
+    resume = Counter()
+    df = sweep.run_sweep(spec, tmp_path, resume, chunk_size=4, progress=False)
+    assert max(len(c) for c in resume.calls) == 4
+    assert json.loads((tmp_path / "sweep.json").read_text())["chunk_size"] == 4
+    # the job order follows the chunk size: compare with a fresh run in chunks of 4
+    fresh = sweep.run_sweep(spec, tmp_path / "fresh", Counter(), chunk_size=4, progress=False)
+    pd.testing.assert_frame_equal(df, fresh)
+
+
+def test_out_of_memory_after_saved_chunks_says_to_use_another_folder(spec, tmp_path, capsys):
+    calls = []
+
+    def oom_on_third(jobs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise RuntimeError("RESOURCE_EXHAUSTED: out of memory")
+        return fake_metrics(jobs)
+
+    with pytest.raises(RuntimeError):
+        sweep.run_sweep(spec, tmp_path, oom_on_third, progress=False)
+    err = capsys.readouterr().err
+    assert "2 chunk(s)" in err and "use another --out" in err
