@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
-from mjx_landing import experiment, rollout
+from mjx_landing import experiment, rollout, sweep
 from mjx_landing import terrain as terrain_lib
 
 
@@ -201,7 +201,7 @@ def run(
             mem = _peak_bytes()
             compile_phys, t_phys = _timed(progs.physics, *progs.physics_args)
         except Exception as e:  # noqa: BLE001 - out of memory ends the doubling
-            if "RESOURCE_EXHAUSTED" in str(e) or "out of memory" in str(e).lower():
+            if sweep.is_out_of_memory(e):
                 rows.append({"batch": B, "device": dev, "error": "out of memory"})
                 if on_row is not None:
                     on_row(rows)

@@ -179,17 +179,15 @@ def _start_cluster(cluster, args: argparse.Namespace) -> None:
 def _chunking(spec, out, chunk_size: int | None, on_gpu: bool, n_local: int):
     """The spec with the chunk size and experiment mixing this run uses: a resumed
     folder's own (the job order depends on them), else the accelerator's batch and one
-    program across experiments on a GPU. ``chunk_size`` is --chunk-size (None: not given);
-    it restarts a folder where nothing has been computed yet (after running out of
-    device memory, say)."""
+    program across experiments on a GPU. ``chunk_size`` is --chunk-size (None: not
+    given). A folder where nothing has been computed yet (after running out of device
+    memory, say) binds nothing."""
     import dataclasses
 
     from mjx_landing import experiment, sweep
 
-    stored = sweep._read_sweep_json(out)
-    if stored is not None and chunk_size is not None:
-        if not sweep.has_shards(out):
-            stored = None  # nothing computed yet: a new --chunk-size starts afresh
+    # What binds a resumed run is a folder with saved chunks (as in `sweep._resolve`).
+    stored = sweep._read_sweep_json(out) if sweep.has_shards(out) else None
     if stored is not None and stored.get("fingerprint") == spec.fingerprint:
         # a resumed sweep keeps its chunks (the job order depends on them)
         spec = dataclasses.replace(spec, chunk_size=int(stored["chunk_size"]))

@@ -920,7 +920,7 @@ def _check_worker(process_id: Any, num_processes: Any) -> tuple[int, int]:
     return int(process_id), int(num_processes)
 
 
-def _out_of_memory(e: BaseException) -> bool:
+def is_out_of_memory(e: BaseException) -> bool:
     """Whether ``e`` is an accelerator's out-of-memory error (XLA's RESOURCE_EXHAUSTED)."""
     text = str(e)
     return "RESOURCE_EXHAUSTED" in text or "out of memory" in text.lower()
@@ -945,12 +945,10 @@ def _resolve(
     stored = _read_sweep_json(out)
     _refuse_other_sweep(out, stored, spec)
     c = _check_chunk_size(spec.chunk_size if chunk_size is None else chunk_size)
-    if stored is not None and not has_shards(out):
-        mix = bool((stored.get("spec") or {}).get("mix_experiments", False))
-        if stored.get("chunk_size") != c or mix != spec.mix_experiments:
-            # Nothing computed yet (e.g. the first chunk ran out of device memory): no
-            # job order to keep, so this call's chunk size and mixing start afresh.
-            stored = None
+    if not has_shards(out):
+        # Nothing computed yet (e.g. the first chunk ran out of device memory): no job
+        # order to keep, so this call's chunk size and mixing start the folder afresh.
+        stored = None
     if stored is not None and stored.get("chunk_size") != c:
         old = _check_chunk_size(stored.get("chunk_size"))
         if chunk_size is not None:
@@ -1131,7 +1129,7 @@ def run_chunks(
             f"{command or _command_line()}",
             file=sys.stderr,
         )
-        if _out_of_memory(e):
+        if is_out_of_memory(e):
             # Resuming as is would run out of memory again.
             print(
                 f"the chunk of up to {c} rollouts did not fit in device memory: resume "
