@@ -43,11 +43,13 @@ class Programs(NamedTuple):
     m_c: object  # the MuJoCo model of the scene
 
 
-def programs(B: int, *, ticks: int, physics_steps: int, wcfg=None) -> Programs:
+def programs(B: int, *, ticks: int, physics_steps: int, wcfg=None, params=None) -> Programs:
     """Batch-B programs of the walking scene: the full loop over the first `ticks`
     control ticks of the 10-step HS+HAC plan on Experiment 2 terrains (trials 0..B-1),
-    and `physics_steps` plain MJX steps of the same scene and terrains at zero torque."""
-    runner = experiment.ChunkRunner(B, verbose=False, wcfg=wcfg)
+    and `physics_steps` plain MJX steps of the same scene and terrains at zero torque.
+    ``wcfg``: the controller's `wbc.WBCConfig`; ``params``: the robot's
+    `model.HumanoidParams` (solver caps); None = defaults."""
+    runner = experiment.ChunkRunner(B, verbose=False, wcfg=wcfg, params=params)
     c = runner._compiled("exp2", {}, 10, compile=False)
     sched = jax.tree_util.tree_map(lambda a: a[:ticks], c.sched)
     jobs_vp = jax.tree_util.tree_map(
@@ -180,6 +182,7 @@ def run(
     on_row=None,
     wcfg=None,
     warp: bool = False,
+    params=None,
 ) -> list[dict]:
     """Benchmark rows, one per batch size (see module docstring).
 
@@ -193,7 +196,7 @@ def run(
     ref = None
     for B in batches:
         try:
-            progs = programs(B, ticks=ticks, physics_steps=physics_steps, wcfg=wcfg)
+            progs = programs(B, ticks=ticks, physics_steps=physics_steps, wcfg=wcfg, params=params)
             if ref is None:  # CPU work, while no GPU program runs
                 steps = 5000 if quick else 20000
                 ref = mujoco_c_steps_per_s(progs.m_c, steps=steps, cores=mujoco_cores)
@@ -225,6 +228,7 @@ def run(
             "mujoco_c_physics_steps_per_s": ref["steps_per_s"],
             "physics_speedup_vs_mujoco_c": phys_rate / ref["steps_per_s"],
             "controller": _non_default(wcfg),
+            "physics": _non_default_physics(params),
         }
         if warp:
             row.update(warp_vs_jax(progs.m_c, B, physics_steps))
@@ -241,6 +245,18 @@ def run(
 def _non_default(wcfg) -> dict:
     """The `wbc.WBCConfig` fields that differ from the defaults ({} for None)."""
     return {} if wcfg is None else wcfg.changed()
+
+
+def _non_default_physics(params) -> dict:
+    """The solver caps (`sweep.PHYSICS_FIELDS`) that differ from the defaults."""
+    if params is None:
+        return {}
+    from mjx_landing.model import HumanoidParams
+
+    d = HumanoidParams()
+    return {
+        k: getattr(params, k) for k in sweep.PHYSICS_FIELDS if getattr(params, k) != getattr(d, k)
+    }
 
 
 def markdown(rows: list[dict]) -> str:
@@ -287,6 +303,7 @@ def main(
     ticks: int | None = None,
     warp: bool = False,
     wcfg=None,
+    params=None,
 ) -> int:
     if batches is None:
         if quick:
@@ -308,6 +325,7 @@ def main(
         on_row=save,
         warp=warp,
         wcfg=wcfg,
+        params=params,
     )
     print(f"device: {rows[0]['device']}; horizon {ticks} control ticks ({ticks * 2} physics steps)")
     print(markdown(rows))

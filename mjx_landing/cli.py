@@ -237,9 +237,16 @@ def _run_sweep_cmd(spec, out, args, title: str, cluster) -> int:
     spec = _chunking(spec, out, getattr(args, "chunk_size", None), on_gpu, n_local)
     # Compile for the largest chunk only: one terrain per experiment needs 4, not 64.
     biggest = sweep.largest_chunk(spec)
-    runner = experiment.ChunkRunner(biggest, wcfg=spec.wbc_config())
-    if spec.controller:
-        print("controller: " + ", ".join(f"{k}={v}" for k, v in spec.controller), flush=True)
+    runner = experiment.ChunkRunner(biggest, wcfg=spec.wbc_config(), params=spec.physics_params())
+    # Non-default settings: printed now, and they head the report, so a table says what
+    # produced it.
+    settings = {
+        label: ", ".join(f"{k}={v}" for k, v in fields)
+        for label, fields in (("controller", spec.controller), ("physics", spec.physics))
+        if fields
+    }
+    for label, text in settings.items():
+        print(f"{label}: {text}", flush=True)
     if runner.compiled_batch_size != biggest:
         print(
             f"note: chunks of {biggest} are padded to {runner.compiled_batch_size} "
@@ -267,7 +274,12 @@ def _run_sweep_cmd(spec, out, args, title: str, cluster) -> int:
             df,
             out,
             title=title,
-            meta={"device": meta["device"], "seed": spec.seed, "wall time [s]": round(wall, 1)},
+            meta={
+                "device": meta["device"],
+                "seed": spec.seed,
+                **settings,
+                "wall time [s]": round(wall, 1),
+            },
         )
         names = ", ".join(p.name for p in (paths.md, paths.csv, paths.png))
         print(f"wrote {out}/results.parquet, run.json, {names}")
@@ -330,6 +342,8 @@ def _cmd_table2(args: argparse.Namespace) -> int:
             overrides["chunk_size"] = args.chunk_size
         if args.controller is not None:
             overrides["controller"] = sweep.parse_fields(args.controller)
+        if args.physics is not None:
+            overrides["physics"] = sweep.parse_fields(args.physics)
         spec = sweep.load_sweep(args.config or "table2", overrides=overrides)
     except MjxLandingError as e:
         return _fail(str(e))
@@ -383,15 +397,17 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     if args.batch is not None and any(b <= 0 for b in args.batch):
         return _fail("--batch sizes must be positive integers.")
-    wcfg = None
-    if args.controller is not None:
-        from mjx_landing import sweep
-        from mjx_landing.exceptions import MjxLandingError
+    wcfg = params = None
+    from mjx_landing import sweep
+    from mjx_landing.exceptions import MjxLandingError
 
-        try:
+    try:
+        if args.controller is not None:
             wcfg = sweep.controller_config(sweep.parse_fields(args.controller), "--controller")
-        except MjxLandingError as e:
-            return _fail(str(e))
+        if args.physics is not None:
+            params = sweep.physics_params(sweep.parse_fields(args.physics), "--physics")
+    except MjxLandingError as e:
+        return _fail(str(e))
     from mjx_landing import bench
 
     if args.warp and not bench.warp_available():
@@ -399,7 +415,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             "--warp needs MJX's Warp implementation: pip install warp-lang (a GPU build; "
             "it also runs, slowly, on the CPU), or leave --warp out."
         )
-    return bench.main(args.quick, args.json, args.batch, args.ticks, warp=args.warp, wcfg=wcfg)
+    return bench.main(
+        args.quick, args.json, args.batch, args.ticks, warp=args.warp, wcfg=wcfg, params=params
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -475,6 +493,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="whole-body controller settings (wbc.WBCConfig fields), e.g. "
         "qp_iterations=4,qp_split=true; recorded with the sweep",
     )
+    p_t2.add_argument(
+        "--physics",
+        default=None,
+        metavar="K=V,...",
+        help="MJX constraint-solver caps (model.HumanoidParams solver_iterations, "
+        "ls_iterations), e.g. solver_iterations=4,ls_iterations=4; recorded with the sweep",
+    )
     sweep_flags(p_t2)
     cluster_flags(p_t2)
     p_t2.set_defaults(func=_cmd_table2)
@@ -502,6 +527,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_b.add_argument(
         "--controller", default=None, metavar="K=V,...", help="wbc.WBCConfig fields, as table2's"
     )
+    p_b.add_argument("--physics", default=None, metavar="K=V,...", help="solver caps, as table2's")
     p_b.set_defaults(func=_cmd_bench)
 
     p_rep = sub.add_parser("report", help="rebuild table2.md/csv/png from a sweep's results")

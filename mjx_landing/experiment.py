@@ -81,27 +81,34 @@ def _structure_hash(m_c, layout, ids) -> str:
     return h.hexdigest()[:16]
 
 
-def _terrain_model(preset: terrain_lib.TerrainPreset, steps: int, gait_overrides=None):
+def _terrain_model(preset: terrain_lib.TerrainPreset, steps: int, gait_overrides=None, params=None):
     base = WalkSetup.create("HS", steps, **(gait_overrides or {}))
-    return terrain_lib.build_terrain_model(preset, base.plan.footstep_pos, base.plan.footstep_foot)
+    kw = {} if params is None else {"params": params}
+    return terrain_lib.build_terrain_model(
+        preset, base.plan.footstep_pos, base.plan.footstep_foot, **kw
+    )
 
 
-def terrain_structure(preset: terrain_lib.TerrainPreset, steps: int, gait_overrides=None) -> str:
+def terrain_structure(
+    preset: terrain_lib.TerrainPreset, steps: int, gait_overrides=None, params=None
+) -> str:
     """A hash of the MuJoCo model (and tile layout) a preset's chunk program is built on.
 
     Presets with equal hashes differ only in what each rollout draws (tile heights and
     tilts, passed per rollout as batched model fields), so one compiled program runs
     them all, and a chunk may mix their rollouts (``mix_experiments``): Experiment 1 and
-    2 share one (same tiles, only the ranges differ).
+    2 share one (same tiles, only the ranges differ). ``params``: the robot's
+    `model.HumanoidParams` (default: the defaults), e.g. a sweep's solver caps.
     """
-    return _structure_hash(*_terrain_model(preset, steps, gait_overrides))
+    return _structure_hash(*_terrain_model(preset, steps, gait_overrides, params))
 
 
 def experiments_share_program(spec) -> bool:
     """Whether every experiment of a sweep spec runs in one chunk program (see
     `terrain_structure`), so that its chunks may mix experiments."""
+    params = spec.physics_params()
     keys = {
-        terrain_structure(load_terrain(e.terrain, e.overrides_dict), spec.steps)
+        terrain_structure(load_terrain(e.terrain, e.overrides_dict), spec.steps, params=params)
         for e in spec.experiments
     }
     return len(keys) == 1
@@ -155,7 +162,9 @@ class ChunkRunner:
     ``batch_size`` rounded up to a multiple of their number. ``gait_overrides``: fields
     of `gait.GaitConfig` for every walk (e.g. shorter ``t_init``/``t_final`` in tests).
     ``wcfg``: the whole-body controller's gains and weights (`wbc.WBCConfig`; default
-    its defaults), e.g. stiffer swing-foot gains in a sensitivity study.
+    its defaults), e.g. stiffer swing-foot gains in a sensitivity study. ``params``: the
+    robot model's `model.HumanoidParams` (default its defaults), e.g. the constraint
+    solver's caps of a sweep's ``[physics]``.
     """
 
     def __init__(
@@ -167,6 +176,7 @@ class ChunkRunner:
         devices=None,
         gait_overrides: dict | None = None,
         wcfg=None,
+        params=None,
     ):
         self.batch_size = int(batch_size)
         if self.batch_size < 1:
@@ -177,6 +187,7 @@ class ChunkRunner:
         self.compiled_batch_size = parallel.round_up(self.batch_size, len(self.devices))
         self.gait_overrides = dict(gait_overrides or {})
         self.wcfg = wcfg
+        self.params = params
         self._cache: dict[tuple, _Compiled] = {}
         # (terrain ref, overrides, steps) -> cache key: a chunk that hits the cache does
         # not rebuild and hash its MuJoCo model again
@@ -193,7 +204,7 @@ class ChunkRunner:
         if compile and self._keys.get(ref_key) in self._cache:
             return self._cache[self._keys[ref_key]]
         preset = load_terrain(terrain_ref, overrides)
-        m_c, layout, ids = _terrain_model(preset, steps, self.gait_overrides)
+        m_c, layout, ids = _terrain_model(preset, steps, self.gait_overrides, self.params)
         # Keyed by the model, not the preset's name: Experiment 1 and 2 (and any presets
         # that differ only in their draws) share one compiled program.
         key = (_structure_hash(m_c, layout, ids), steps)
@@ -250,6 +261,8 @@ class ChunkRunner:
             time.perf_counter() - t0, shardings, key[0],
         )  # fmt: skip
         self._cache[key] = c
+        if self.verbose:
+            print(f"compiled in {c.compile_s:.0f} s", flush=True)
         return c
 
     def _chunk_presets(self, jobs: pd.DataFrame, c: _Compiled) -> list:
@@ -264,7 +277,9 @@ class ChunkRunner:
                 if preset != c.preset:
                     ref_key = (ref, json.dumps(json.loads(key[1]), sort_keys=True), int(steps))
                     if ref_key not in self._keys:
-                        mine = terrain_structure(preset, int(steps), self.gait_overrides)
+                        mine = terrain_structure(
+                            preset, int(steps), self.gait_overrides, self.params
+                        )
                         self._keys[ref_key] = (mine, int(steps))
                     if self._keys[ref_key][0] != c.structure:
                         from mjx_landing.exceptions import InvalidConfig

@@ -707,7 +707,9 @@ def _build_unkeyed(p: HumanoidParams) -> mujoco.MjSpec:
     opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
     # MJX unrolls/loops the solver up to these caps in every batched step, so its cost
     # grows with them. Newton converges in a few iterations on this problem (<= 8
-    # contacts, warm-started at 2 kHz), so small caps lose no accuracy in practice.
+    # contacts, warm-started at 2 kHz), so small caps lose no accuracy in practice. A
+    # sweep's [physics] may lower them further (4/4 ran Table II 1.15x faster on an H100
+    # with the verdicts kept): benchmarks/solver_caps_check.py measures their accuracy.
     opt.iterations = p.solver_iterations
     opt.ls_iterations = p.ls_iterations
 

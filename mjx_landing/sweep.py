@@ -161,6 +161,7 @@ _FIELDS = (
     "gains",
     "heel_angles_deg",
     "controller",
+    "physics",
 )
 _REQUIRED = ("name", "seed", "terrains", "experiments", "variants")
 _EXPERIMENT_FIELDS = ("name", "terrain", "overrides")
@@ -232,6 +233,10 @@ class SweepSpec:
     controller: tuple[tuple[str, Any], ...] = ()
     """`wbc.WBCConfig` fields that differ from its defaults, as sorted (name, value)
     pairs (the TOML table ``[controller]``), e.g. the QP's iteration count."""
+    physics: tuple[tuple[str, Any], ...] = ()
+    """MJX constraint-solver caps (`PHYSICS_FIELDS` of `model.HumanoidParams`) that differ
+    from the model's defaults, as sorted (name, value) pairs (the TOML table
+    ``[physics]``)."""
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], source: str = "<cli>") -> SweepSpec:
@@ -257,6 +262,8 @@ class SweepSpec:
             d["mix_experiments"] = True
         if self.controller:  # absent when empty: older sweeps keep their fingerprint
             d["controller"] = dict(self.controller)
+        if self.physics:  # absent when empty, likewise
+            d["physics"] = dict(self.physics)
         return d
 
     def wbc_config(self):
@@ -264,6 +271,10 @@ class SweepSpec:
         from mjx_landing import wbc
 
         return wbc.WBCConfig(**dict(self.controller))
+
+    def physics_params(self):
+        """The robot model's parameters with `physics`: `model.HumanoidParams`."""
+        return physics_params(dict(self.physics))
 
     @property
     def fingerprint(self) -> str:
@@ -547,6 +558,7 @@ def _parse(d: Mapping[str, Any], src: str) -> SweepSpec:
     if len(set(angles_t)) != len(angles_t):
         raise _fail(src, "field 'heel_angles_deg' lists an angle twice; list each once.")
     controller = _parse_controller(d.get("controller", {}), src)
+    physics = _parse_physics(d.get("physics", {}), src)
     return SweepSpec(
         name=name,
         seed=seed,
@@ -561,6 +573,7 @@ def _parse(d: Mapping[str, Any], src: str) -> SweepSpec:
         source=src,
         mix_experiments=mix,
         controller=controller,
+        physics=physics,
     )
 
 
@@ -595,6 +608,47 @@ def controller_config(fields: Mapping[str, Any], source: str = "<cli>"):
     from mjx_landing import wbc
 
     return wbc.WBCConfig(**dict(_parse_controller(dict(fields), source)))
+
+
+# The physics settings a sweep may change: MJX's constraint-solver caps. Anything else of
+# the robot model (masses, friction, timestep) would change the experiment itself.
+PHYSICS_FIELDS = ("solver_iterations", "ls_iterations")
+
+
+def _parse_physics(raw: Any, src: str) -> tuple[tuple[str, Any], ...]:
+    """The ``[physics]`` table: `PHYSICS_FIELDS`, checked by `model.HumanoidParams`."""
+    if not isinstance(raw, Mapping):
+        raise _fail(
+            src,
+            f"field 'physics' must be a table of {', '.join(PHYSICS_FIELDS)}, got {raw!r}.",
+        )
+    unknown = sorted(set(raw) - set(PHYSICS_FIELDS))
+    if unknown:
+        raise _fail(
+            src,
+            f"field 'physics' has unknown key(s) {', '.join(unknown)}; allowed keys are "
+            f"{', '.join(PHYSICS_FIELDS)} (MJX's constraint-solver caps).",
+        )
+    for k, v in raw.items():
+        if not _is_int(v) or v < 1:
+            raise _fail(src, f"field 'physics.{k}' must be an integer >= 1, got {v!r}.")
+    if not raw:
+        return ()
+    from mjx_landing.model import HumanoidParams  # imports MuJoCo: only where it is set
+
+    default = HumanoidParams()
+    # Only what differs from the defaults: the same model, the same fingerprint.
+    return tuple(sorted((k, int(v)) for k, v in raw.items() if getattr(default, k) != v))
+
+
+def physics_params(fields: Mapping[str, Any] | None = None, source: str = "<cli>"):
+    """`model.HumanoidParams` with ``fields`` (a ``[physics]`` table), checked as in a
+    sweep."""
+    import dataclasses
+
+    from mjx_landing.model import HumanoidParams
+
+    return dataclasses.replace(HumanoidParams(), **dict(_parse_physics(dict(fields or {}), source)))
 
 
 def parse_fields(text: str) -> dict[str, Any]:

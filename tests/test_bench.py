@@ -19,13 +19,19 @@ after 200 steps of this scene (a kernel of a different summation order, not a di
 model)."""
 
 
-def test_rows_record_the_controller_settings_that_differ_from_the_defaults():
+def test_rows_record_the_controller_and_physics_settings_that_differ_from_the_defaults():
     from mjx_landing import wbc
 
     assert bench._non_default(None) == {}
     assert bench._non_default(wbc.WBCConfig()) == {}
     fast = wbc.WBCConfig(qp_iterations=4, qp_split=True)
     assert bench._non_default(fast) == {"qp_iterations": 4, "qp_split": True}
+    from mjx_landing.model import HumanoidParams
+
+    assert bench._non_default_physics(None) == {}
+    assert bench._non_default_physics(HumanoidParams()) == {}
+    caps = HumanoidParams(solver_iterations=4, ls_iterations=4)
+    assert bench._non_default_physics(caps) == {"solver_iterations": 4, "ls_iterations": 4}
 
 
 @pytest.mark.skipif(bench.warp_available(), reason="warp-lang is installed here")

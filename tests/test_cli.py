@@ -42,6 +42,9 @@ def test_help_and_info(capsys):
         (["bench", "--batch", "0"], "positive"),
         (["bench", "--controller", "qp_split=2"], "qp_split must be True or False"),
         (["bench", "--controller", "speed=3"], "unknown key(s) speed"),
+        (["bench", "--physics", "ls_iterations=0"], "'physics.ls_iterations' must be"),
+        (["bench", "--physics", "timestep=1"], "unknown key(s) timestep"),
+        (["table2", "--physics", "solver_iterations=-4", "--out", "x"], "integer >= 1"),
     ],
 )
 def test_bad_arguments_exit_with_a_sentence(argv, words, capsys):
@@ -96,6 +99,43 @@ def test_controller_flag_is_checked_and_recorded(tmp_path, capsys):
     argv = ["table2", "--terrains", "1", "--controller", "qp_iterations=4", "--dry-run"]
     assert cli.main([*argv, "--out", str(out)]) == 0
     assert "8 rollouts" in capsys.readouterr().out
+    argv += ["--physics", "solver_iterations=4,ls_iterations=4"]
+    assert cli.main([*argv, "--out", str(out)]) == 0
+    assert "8 rollouts" in capsys.readouterr().out
+
+
+def test_table2_hands_its_settings_to_the_runner_and_heads_the_report_with_them(
+    tmp_path, monkeypatch, capsys
+):
+    """--controller and --physics reach the chunk runner (as WBCConfig and HumanoidParams)
+    and are written at the head of table2.md and into run.json (fake runner, no compile)."""
+    from test_sweep import fake_metrics
+
+    from mjx_landing import experiment
+
+    seen = {}
+
+    class FakeRunner:
+        def __init__(self, batch_size, **kw):
+            seen.update(kw)
+            self.compiled_batch_size = batch_size
+
+        def __call__(self, jobs):
+            return fake_metrics(jobs)
+
+    monkeypatch.setattr(experiment, "ChunkRunner", FakeRunner)
+    out = tmp_path / "t2"
+    argv = ["table2", "--terrains", "1", "--controller", "qp_iterations=4", "--physics",
+            "solver_iterations=4,ls_iterations=3", "--out", str(out)]  # fmt: skip
+    assert cli.main(argv) == 0
+    capsys.readouterr()
+    assert seen["wcfg"].qp_iterations == 4
+    assert (seen["params"].solver_iterations, seen["params"].ls_iterations) == (4, 3)
+    head = (out / "table2.md").read_text().split("## ")[0]
+    assert "- controller: qp_iterations=4" in head
+    assert "- physics: ls_iterations=3, solver_iterations=4" in head
+    config = json.loads((out / "run.json").read_text())["config"]
+    assert config["physics"] == {"ls_iterations": 3, "solver_iterations": 4}
 
 
 def test_compile_cache_location(monkeypatch, tmp_path):

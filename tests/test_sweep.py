@@ -437,6 +437,11 @@ def test_dry_run_writes_nothing_and_reports_counts(spec, tmp_path, capsys):
         ({"controller": {"speed": 2}}, ["'controller'", "unknown key", "speed", "qp_iterations"]),
         ({"controller": {"qp_iterations": -1}}, ["'controller'", "qp_iterations", ">= 0"]),
         ({"controller": {"qp_split": 1}}, ["'controller'", "qp_split", "True or False"]),
+        ({"physics": 4}, ["'physics'", "solver_iterations, ls_iterations"]),
+        ({"physics": {"timestep": 0.001}}, ["'physics'", "unknown key", "timestep"]),
+        ({"physics": {"ls_iterations": 0}}, ["'physics.ls_iterations'", "integer >= 1"]),
+        ({"physics": {"solver_iterations": 2.5}}, ["'physics.solver_iterations'", ">= 1"]),
+        ({"physics": {"solver_iterations": True}}, ["'physics.solver_iterations'"]),
         ({"colour": "red"}, ["unknown field", "'colour'", "allowed fields are name"]),
         ({"name": ""}, ["'name'"]),
     ],
@@ -461,6 +466,40 @@ def test_controller_table_is_recorded_and_keeps_old_fingerprints():
     assert sweep.SweepSpec.from_dict(fast.to_dict()) == fast
     cfg = fast.wbc_config()
     assert (cfg.qp_iterations, cfg.qp_split, cfg.com_kp) == (4, True, 60.0)
+
+
+def test_physics_table_is_recorded_and_builds_the_model_with_its_solver_caps():
+    """[physics] changes MJX's constraint-solver caps of the chunk program's model, and
+    only they: the same model otherwise, the same compiled program for every terrain."""
+    from mjx_landing import experiment
+    from mjx_landing.model import HumanoidParams
+
+    plain = sweep.SweepSpec.from_dict(base_dict())
+    same = sweep.SweepSpec.from_dict(base_dict(physics={"solver_iterations": 8}))  # default
+    caps = sweep.SweepSpec.from_dict(
+        base_dict(physics={"solver_iterations": 4, "ls_iterations": 3})
+    )
+    assert "physics" not in plain.to_dict() and same.fingerprint == plain.fingerprint
+    assert caps.physics == (("ls_iterations", 3), ("solver_iterations", 4))
+    assert caps.fingerprint != plain.fingerprint
+    assert sweep.SweepSpec.from_dict(caps.to_dict()) == caps
+    params = caps.physics_params()
+    assert (params.solver_iterations, params.ls_iterations) == (4, 3)
+    assert params.timestep == HumanoidParams().timestep
+    assert plain.physics_params() == HumanoidParams()
+
+    runner = experiment.ChunkRunner(2, verbose=False, params=params)
+    c = runner._compiled("exp2", {}, 10, compile=False)
+    assert (c.setup.m_c.opt.iterations, c.setup.m_c.opt.ls_iterations) == (4, 3)
+    assert (c.mx.opt.iterations, c.mx.opt.ls_iterations) == (4, 3)
+    # Both experiments still share one program under the caps (their chunks may mix).
+    mixed = sweep.SweepSpec.from_dict({**caps.to_dict(), "experiments": [
+        {"name": "a", "terrain": "exp1"}, {"name": "b", "terrain": "exp2"}]})  # fmt: skip
+    assert experiment.experiments_share_program(mixed)
+    preset = experiment.load_terrain("exp2", {})
+    assert experiment.terrain_structure(preset, 10, params=params) != (
+        experiment.terrain_structure(preset, 10)
+    )
 
 
 def test_parse_fields():
