@@ -389,23 +389,26 @@ def _override_value(v: Any) -> Any:
     return None
 
 
+def _check_table(raw: Any, src: str, where: str, kind: str, allowed, listed: str = "") -> None:
+    """``raw`` must be a table (``kind`` says of what) whose keys are all in ``allowed``
+    (``listed`` names them in the error; default: the keys)."""
+    if not isinstance(raw, Mapping):
+        raise _fail(src, f"field '{where}' must be a table {kind}, got {raw!r}.")
+    unknown = sorted(set(raw) - set(allowed))
+    if unknown:
+        raise _fail(
+            src,
+            f"field '{where}' has unknown key(s) {', '.join(unknown)}; allowed keys are "
+            f"{listed or ', '.join(allowed)}.",
+        )
+
+
 def _parse_experiments(raw: list, src: str) -> tuple[Experiment, ...]:
     out: list[Experiment] = []
     for i, e in enumerate(raw):
         where = f"experiments[{i}]"
-        if not isinstance(e, Mapping):
-            raise _fail(
-                src,
-                f"field '{where}' must be a table {{name = ..., terrain = ..., overrides = "
-                f"{{...}}}}, got {e!r}.",
-            )
-        unknown = sorted(set(e) - set(_EXPERIMENT_FIELDS))
-        if unknown:
-            raise _fail(
-                src,
-                f"field '{where}' has unknown key(s) {', '.join(unknown)}; allowed keys are "
-                f"{', '.join(_EXPERIMENT_FIELDS)}.",
-            )
+        kind = "{name = ..., terrain = ..., overrides = {...}}"
+        _check_table(e, src, where, kind, _EXPERIMENT_FIELDS)
         name = e.get("name")
         if not isinstance(name, str) or not _NAME_RE.match(name):
             raise _fail(
@@ -579,22 +582,15 @@ def _parse(d: Mapping[str, Any], src: str) -> SweepSpec:
 
 def _parse_controller(raw: Any, src: str) -> tuple[tuple[str, Any], ...]:
     """The ``[controller]`` table: `wbc.WBCConfig` fields, checked by WBCConfig itself."""
-    if not isinstance(raw, Mapping):
-        raise _fail(src, f"field 'controller' must be a table of WBCConfig fields, got {raw!r}.")
-    if not raw:
+    if isinstance(raw, Mapping) and not raw:
         return ()
     import dataclasses
 
     from mjx_landing import wbc  # imports JAX, only for sweeps that set the controller
 
     names = [f.name for f in dataclasses.fields(wbc.WBCConfig)]
-    unknown = sorted(set(raw) - set(names))
-    if unknown:
-        raise _fail(
-            src,
-            f"field 'controller' has unknown key(s) {', '.join(unknown)}; allowed keys are "
-            f"the fields of wbc.WBCConfig: {', '.join(names)}.",
-        )
+    listed = "the fields of wbc.WBCConfig: " + ", ".join(names)
+    _check_table(raw, src, "controller", "of WBCConfig fields", names, listed)
     try:
         cfg = wbc.WBCConfig(**raw)
     except InvalidConfig as e:
@@ -617,18 +613,9 @@ PHYSICS_FIELDS = ("solver_iterations", "ls_iterations")
 
 def _parse_physics(raw: Any, src: str) -> tuple[tuple[str, Any], ...]:
     """The ``[physics]`` table: `PHYSICS_FIELDS`, checked by `model.HumanoidParams`."""
-    if not isinstance(raw, Mapping):
-        raise _fail(
-            src,
-            f"field 'physics' must be a table of {', '.join(PHYSICS_FIELDS)}, got {raw!r}.",
-        )
-    unknown = sorted(set(raw) - set(PHYSICS_FIELDS))
-    if unknown:
-        raise _fail(
-            src,
-            f"field 'physics' has unknown key(s) {', '.join(unknown)}; allowed keys are "
-            f"{', '.join(PHYSICS_FIELDS)} (MJX's constraint-solver caps).",
-        )
+    listed = ", ".join(PHYSICS_FIELDS)
+    _check_table(raw, src, "physics", f"of {listed}", PHYSICS_FIELDS,
+                 f"{listed} (MJX's constraint-solver caps)")  # fmt: skip
     for k, v in raw.items():
         if not _is_int(v) or v < 1:
             raise _fail(src, f"field 'physics.{k}' must be an integer >= 1, got {v!r}.")
