@@ -119,40 +119,54 @@ def test_standing_reference_path_holds_home():
     assert summary["zmp_outside_support_ticks"] == 0
 
 
+BROKEN = 2
+"""The rollout of `short_walk`'s batch that starts in a broken state."""
+
+
 @pytest.fixture(scope="session")
 def short_walk():
-    """A 1-step (+ closing step) FF walk: setup, vmapped and single compiled rollouts."""
+    """A 1-step (+ closing step) FF walk: setup, a single compiled rollout, and one run of
+    the vmapped rollout over 5 robots (a batch run takes about 2 minutes on 2 CPU cores,
+    so the three tests below share it): rollouts 0, 1, 3, 4 start from `home` with small
+    joint perturbations, rollout `BROKEN` with absurd joint speeds (it diverges at once)."""
     s = WalkSetup.create("FF", 1, t_init=0.6, t_final=0.8)
     w = s.walker()
     sim = rollout.make_simulate(w)
     sched = rollout.pad_schedule(w, s.schedule)
     rng = np.random.default_rng(7)
-    q = np.repeat(s.idx.q_home[None], 4, axis=0)
-    q[:, 7:] += rng.normal(0, 0.01, (4, s.m_c.nq - 7))  # small joint perturbations
+    q = np.repeat(s.idx.q_home[None], 5, axis=0)
+    q[:, 7:] += rng.normal(0, 0.01, (5, s.m_c.nq - 7))  # small joint perturbations
+    d0 = s.initial_batch(q)
+    qvel = np.zeros((q.shape[0], s.m_c.nv), np.float32)
+    qvel[BROKEN, 6:] = 1e4
+    d0 = d0.replace(qvel=jnp.asarray(qvel))
     batch = jax.jit(jax.vmap(sim, in_axes=(None, 0, None, None)))
+    met, log, _ = batch(w.m, d0, sched, s.variant)
     single = jax.jit(sim)
-    return s, w, sched, q, batch, single
+    return s, w, sched, d0, single, met, log
+
+
+HEALTHY = [i for i in range(5) if i != BROKEN]
 
 
 def test_short_batched_walk_walks(short_walk):
-    s, w, sched, q, batch, _ = short_walk
-    met, log, _ = batch(w.m, s.initial_batch(q), sched, s.variant)
-    for i in range(q.shape[0]):
+    s, _, _, _, _, met, log = short_walk
+    for i in HEALTHY:
         mi = jax.tree_util.tree_map(lambda a, i=i: np.asarray(a[i]), met)
         summary = rollout.summarize(mi, s.plan, s.rcfg)
         assert summary["success"], (i, summary)
         assert summary["foot_placement_error_max_m"] < 0.01
         assert summary["com_tracking_rms_m"] < 0.01
     # It moved forward by one step (0.30 m): the closing step brings both feet there.
-    travel = np.asarray(log.qpos[:, -1, 0] - log.qpos[:, 0, 0])
+    travel = np.asarray(log.qpos[HEALTHY, -1, 0] - log.qpos[HEALTHY, 0, 0])
     np.testing.assert_allclose(travel, 0.30, atol=0.03)
 
 
 def test_batch_equals_loop_of_single_rollouts(short_walk):
-    s, w, sched, q, batch, single = short_walk
-    _, log_b, _ = batch(w.m, s.initial_batch(q), sched, s.variant)
-    d0 = s.initial_batch(q)
-    for i in range(q.shape[0]):
+    """Each healthy rollout of the batch equals the same rollout run alone, though the
+    batch also holds one that diverged."""
+    s, w, sched, d0, single, _, log_b = short_walk
+    for i in HEALTHY:
         d_i = jax.tree_util.tree_map(lambda a, i=i: a[i], d0)
         _, log_i, _ = single(w.m, d_i, sched, s.variant)
         np.testing.assert_allclose(
@@ -161,15 +175,11 @@ def test_batch_equals_loop_of_single_rollouts(short_walk):
 
 
 def test_diverged_rollout_does_not_poison_the_batch(short_walk):
-    """One robot starting in a broken state fails alone; the others still walk."""
-    s, w, sched, q, batch, _ = short_walk
-    d0 = s.initial_batch(q)
-    qvel = np.zeros((q.shape[0], s.m_c.nv), np.float32)
-    qvel[1, 6:] = 1e4  # absurd joint speeds: diverges at once
-    d0 = d0.replace(qvel=jnp.asarray(qvel))
-    met, log, _ = batch(w.m, d0, sched, s.variant)
+    """The robot starting in a broken state fails alone; the others still walk (and equal
+    their single runs: test above), and nothing in the batch's log is NaN."""
+    *_, met, log = short_walk
     fails = np.asarray(met.failure)
-    assert fails[1] != 0 and np.all(fails[[0, 2, 3]] == 0)
+    assert fails[BROKEN] != 0 and np.all(fails[HEALTHY] == 0)
     assert np.all(np.isfinite(np.asarray(log.qpos)))
 
 
