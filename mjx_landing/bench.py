@@ -251,12 +251,9 @@ def _non_default_physics(params) -> dict:
     """The solver caps (`sweep.PHYSICS_FIELDS`) that differ from the defaults."""
     if params is None:
         return {}
-    from mjx_landing.model import HumanoidParams
-
-    d = HumanoidParams()
-    return {
-        k: getattr(params, k) for k in sweep.PHYSICS_FIELDS if getattr(params, k) != getattr(d, k)
-    }
+    # The [physics] parser keeps exactly the fields that differ from the defaults.
+    fields = {k: getattr(params, k) for k in sweep.PHYSICS_FIELDS}
+    return dict(sweep._parse_physics(fields, "bench"))
 
 
 def markdown(rows: list[dict]) -> str:
