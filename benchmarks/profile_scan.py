@@ -129,15 +129,28 @@ def main(argv=None):
         help="WBCConfig overrides, e.g. qp_iterations=4,qp_unroll=4 (repeat)",
     )
     ap.add_argument("--no-trace", action="store_true", help="time only, no profiler trace")
+    ap.add_argument(
+        "--physics",
+        default="",
+        help="MJX solver caps of every variant, e.g. solver_iterations=4,ls_iterations=4",
+    )
     args = ap.parse_args(argv)
     B, T = args.batch, args.ticks
     variants = args.variant or ["qp_iterations=5"]
+    from mjx_landing import sweep
+
+    caps = parse_variant(args.physics) if args.physics else {}
+    params = sweep.physics_params(caps, "--physics") if caps else None
     dev = jax.devices()[0]
-    print(f"device {dev.platform}:{dev.device_kind}, batch {B}, {T} control ticks", flush=True)
+    print(
+        f"device {dev.platform}:{dev.device_kind}, batch {B}, {T} control ticks, "
+        f"physics {caps or 'defaults'}",
+        flush=True,
+    )
     t_phys = None
     for text in variants:
         wcfg = wbc.WBCConfig(**parse_variant(text))
-        progs = bench.programs(B, ticks=T, physics_steps=2 * T, wcfg=wcfg)
+        progs = bench.programs(B, ticks=T, physics_steps=2 * T, wcfg=wcfg, params=params)
         if t_phys is None:
             _, t_phys, c = compile_and_time(progs.physics, progs.physics_args)
             print(f"physics only, {2 * T} steps: {t_phys:.3f} s", flush=True)

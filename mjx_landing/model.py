@@ -282,10 +282,10 @@ class HumanoidParams:
     # --- simulation options ---
     timestep: float = 0.0005
     """s, physics step (2 kHz, as in the paper)."""
-    solver_iterations: int = 8
-    """-, max Newton iterations of the constraint solver."""
-    ls_iterations: int = 8
-    """-, max line-search iterations per Newton iteration."""
+    solver_iterations: int = 4
+    """-, max Newton iterations of the constraint solver (8 before engine version 2)."""
+    ls_iterations: int = 4
+    """-, max line-search iterations per Newton iteration (8 before engine version 2)."""
 
     # --- home keyframe ---
     home_knee: float = 0.7
@@ -705,11 +705,13 @@ def _build_unkeyed(p: HumanoidParams) -> mujoco.MjSpec:
     opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
     opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
     opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
-    # MJX unrolls/loops the solver up to these caps in every batched step, so its cost
-    # grows with them. Newton converges in a few iterations on this problem (<= 8
-    # contacts, warm-started at 2 kHz), so small caps lose no accuracy in practice. A
-    # sweep's [physics] may lower them further (4/4 ran Table II 1.15x faster on an H100
-    # with the verdicts kept): benchmarks/solver_caps_check.py measures their accuracy.
+    # MJX loops the solver up to these caps in every batched step, and under vmap the
+    # batch waits for its slowest rollout, so the cost grows with them. Newton converges
+    # in a few iterations on this problem (<= 8 contacts, warm-started at 2 kHz): MuJoCo C
+    # needs 1 on 91-94 % of a walk's steps, and MJX's accelerations with caps 4/4 are
+    # within 0.5 % of those with 8/8 (benchmarks/solver_caps_check.py). 4/4 ran the loop
+    # 1.15x faster than 8/8 on an H100 with Table II's verdicts kept; a sweep's [physics]
+    # sets other caps.
     opt.iterations = p.solver_iterations
     opt.ls_iterations = p.ls_iterations
 

@@ -116,8 +116,11 @@ __all__ = [
     "worker_chunks",
 ]
 
-#: Version of the job order and folder layout; part of the fingerprint.
-ENGINE_VERSION = 1
+#: Version of the job order, the folder layout and the defaults of what a sweep leaves
+#: unset (its [controller] and [physics] tables hold only what differs from them); part of
+#: the fingerprint, so a folder of another version is never resumed. 2: the fast defaults
+#: (QP 4 iterations with the split factorization, solver caps 4/4; 1 had 5 unsplit, 8/8).
+ENGINE_VERSION = 2
 #: Repository root (holds ``terrains/`` and ``sweeps/``).
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent
 TERRAINS_DIR = PACKAGE_ROOT / "terrains"

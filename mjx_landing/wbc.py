@@ -60,7 +60,11 @@ class WBCConfig:
     w_reg_qdd: float = 1e-4
     w_reg_beta: float = 1e-6  # beta in N
     joint_limit_horizon: float = 0.05  # s, joint limits as acceleration bounds
-    qp_iterations: int = 5  # interior-point iterations per tick, warm-started (qp.py)
+    # Interior-point iterations per tick, warm-started (qp.py). 4 since engine version 2
+    # (5 before): Table II at 1,000 terrains per experiment kept its verdicts as closely
+    # as two runs of the old defaults on two devices agree (reports/
+    # table2_gpu_h100_n1000_fast), and with qp_split the loop ran 1.22x faster on an H100.
+    qp_iterations: int = 4
     # Gondzio correctors per iteration, and how many iterations one step of the solver's
     # scan runs (qp.Settings.correctors, .unroll): speed knobs, measured by
     # benchmarks/profile_scan.py.
@@ -68,7 +72,8 @@ class WBCConfig:
     qp_unroll: int = 1
     # Factor the QP's Newton matrix as its qdd and beta blocks (qp.Settings.split): the
     # cost has no qdd-beta cross terms, so two Choleskys of 28 and 32 replace one of 60.
-    qp_split: bool = False
+    # The same Newton step up to rounding; on by default since engine version 2.
+    qp_split: bool = True
     # The paper and the walking issue clip the torque of (3) to the actuator limits; as
     # 2 nu = 44 inequality rows in the QP they roughly halve the solver's speed (Schur
     # complement of 62 instead of 18 rows), so they are off by default.

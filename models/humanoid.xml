@@ -1,7 +1,7 @@
 <mujoco model="mjx_landing_humanoid">
   <compiler angle="radian" inertiafromgeom="false"/>
 
-  <option timestep="0.0005" iterations="8" ls_iterations="8"/>
+  <option timestep="0.0005" iterations="4" ls_iterations="4"/>
 
   <size nkey="1"/>
 

@@ -24,14 +24,14 @@ def test_rows_record_the_controller_and_physics_settings_that_differ_from_the_de
 
     assert bench._non_default(None) == {}
     assert bench._non_default(wbc.WBCConfig()) == {}
-    fast = wbc.WBCConfig(qp_iterations=4, qp_split=True)
-    assert bench._non_default(fast) == {"qp_iterations": 4, "qp_split": True}
+    exact = wbc.WBCConfig(qp_iterations=5, qp_split=False)  # engine version 1's defaults
+    assert bench._non_default(exact) == {"qp_iterations": 5, "qp_split": False}
     from mjx_landing.model import HumanoidParams
 
     assert bench._non_default_physics(None) == {}
     assert bench._non_default_physics(HumanoidParams()) == {}
-    caps = HumanoidParams(solver_iterations=4, ls_iterations=4)
-    assert bench._non_default_physics(caps) == {"solver_iterations": 4, "ls_iterations": 4}
+    caps = HumanoidParams(solver_iterations=8, ls_iterations=8)
+    assert bench._non_default_physics(caps) == {"solver_iterations": 8, "ls_iterations": 8}
 
 
 @pytest.mark.skipif(bench.warp_available(), reason="warp-lang is installed here")

@@ -125,17 +125,17 @@ def test_table2_hands_its_settings_to_the_runner_and_heads_the_report_with_them(
 
     monkeypatch.setattr(experiment, "ChunkRunner", FakeRunner)
     out = tmp_path / "t2"
-    argv = ["table2", "--terrains", "1", "--controller", "qp_iterations=4", "--physics",
-            "solver_iterations=4,ls_iterations=3", "--out", str(out)]  # fmt: skip
+    argv = ["table2", "--terrains", "1", "--controller", "qp_iterations=5", "--physics",
+            "solver_iterations=8,ls_iterations=3", "--out", str(out)]  # fmt: skip
     assert cli.main(argv) == 0
     capsys.readouterr()
-    assert seen["wcfg"].qp_iterations == 4
-    assert (seen["params"].solver_iterations, seen["params"].ls_iterations) == (4, 3)
+    assert seen["wcfg"].qp_iterations == 5
+    assert (seen["params"].solver_iterations, seen["params"].ls_iterations) == (8, 3)
     head = (out / "table2.md").read_text().split("## ")[0]
-    assert "- controller: qp_iterations=4" in head
-    assert "- physics: ls_iterations=3, solver_iterations=4" in head
+    assert "- controller: qp_iterations=5" in head
+    assert "- physics: ls_iterations=3, solver_iterations=8" in head
     config = json.loads((out / "run.json").read_text())["config"]
-    assert config["physics"] == {"ls_iterations": 3, "solver_iterations": 4}
+    assert config["physics"] == {"ls_iterations": 3, "solver_iterations": 8}
 
 
 def test_compile_cache_location(monkeypatch, tmp_path):

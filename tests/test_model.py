@@ -188,8 +188,15 @@ def test_params_validation():
     assert mb.key_qpos[0, 2] > model_lib.build_model().key_qpos[0, 2] + 0.04
 
 
-def test_mjx_step_matches_mujoco(m):
+def test_mjx_step_matches_mujoco():
     """One and 20 `mjx.step`s (float32) from a perturbed `home` agree with `mj_step` (float64).
+
+    With solver caps at which both converge (8/8). This state has no warm start, and
+    MuJoCo C needs 5 Newton iterations on it; the default caps (4/4, tuned for the
+    warm-started steps of a walk, where C needs 1 on 91-94 % of them) stop both solvers
+    one iteration early, about 2e-3 from the converged qvel after one step, and the two
+    line searches, cut off, then differ by 5e-5. `test_default_caps_stop_early_here`
+    checks that, and benchmarks/solver_caps_check.py what the caps cost on walk states.
 
     Tolerances: float32 has eps 1.2e-7, so qpos ~ 1 carries ~1e-7 rounding per step; qvel
     changes by h * qacc with |qacc| up to a few 100 rad/s^2, and qacc comes from a
@@ -201,11 +208,8 @@ def test_mjx_step_matches_mujoco(m):
     import jax
     from mujoco import mjx
 
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
-    rng = np.random.default_rng(0)
-    d.qvel[:] = 0.1 * rng.standard_normal(m.nv)
-    d.ctrl[:] = 0.1 * m.actuator_ctrlrange[:, 1] * rng.uniform(-1, 1, m.nu)
+    m = model_lib.build_model(model_lib.HumanoidParams(solver_iterations=8, ls_iterations=8))
+    d = _perturbed_home(m)
     mx = mjx.put_model(m)
     dx = mjx.put_data(m, d)
     # Low XLA optimisation: compiles in ~1/3 of the time (the test is compile-bound).
@@ -230,6 +234,30 @@ def test_mjx_step_matches_mujoco(m):
     np.testing.assert_allclose(np.asarray(dx.qvel), d.qvel, rtol=0, atol=1e-4)
     # F/T sensors agree too (N, N m)
     np.testing.assert_allclose(np.asarray(dx.sensordata), d.sensordata, rtol=1e-3, atol=1e-2)
+
+
+def _perturbed_home(m) -> mujoco.MjData:
+    """`home` with random joint speeds and torques (seed 0), no solver warm start."""
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    rng = np.random.default_rng(0)
+    d.qvel[:] = 0.1 * rng.standard_normal(m.nv)
+    d.ctrl[:] = 0.1 * m.actuator_ctrlrange[:, 1] * rng.uniform(-1, 1, m.nu)
+    return d
+
+
+def test_default_caps_stop_early_here(m):
+    """The reason `test_mjx_step_matches_mujoco` sets its own caps: on its cold state
+    MuJoCo C's Newton solver runs into the default cap of 4, where with caps 8/8 it stops
+    by itself after 5, and its step then lies measurably off the converged one."""
+    assert (m.opt.iterations, m.opt.ls_iterations) == (4, 4)
+    d = _perturbed_home(m)
+    mujoco.mj_step(m, d)
+    m8 = model_lib.build_model(model_lib.HumanoidParams(solver_iterations=8, ls_iterations=8))
+    d8 = _perturbed_home(m8)
+    mujoco.mj_step(m8, d8)
+    assert d.solver_niter[0] == 4 and d8.solver_niter[0] == 5
+    assert np.abs(d.qvel - d8.qvel).max() > 1e-3
 
 
 def test_body_ground_gap_is_mujocos_own_contact_distance():

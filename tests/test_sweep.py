@@ -456,16 +456,24 @@ def test_validation_errors(change, words):
     assert msg.rstrip().endswith(".")
 
 
-def test_controller_table_is_recorded_and_keeps_old_fingerprints():
+def test_controller_table_is_recorded_and_only_what_differs_from_the_defaults_counts(
+    monkeypatch,
+):
     plain = sweep.SweepSpec.from_dict(base_dict())
-    same = sweep.SweepSpec.from_dict(base_dict(controller={"qp_iterations": 5}))  # default
-    fast = sweep.SweepSpec.from_dict(base_dict(controller={"qp_split": True, "qp_iterations": 4}))
+    same = sweep.SweepSpec.from_dict(base_dict(controller={"qp_iterations": 4}))  # default
+    # Engine version 1's defaults, now a [controller] table of their own.
+    exact = sweep.SweepSpec.from_dict(base_dict(controller={"qp_split": False, "qp_iterations": 5}))
     assert "controller" not in plain.to_dict() and same.fingerprint == plain.fingerprint
-    assert fast.controller == (("qp_iterations", 4), ("qp_split", True))
-    assert fast.fingerprint != plain.fingerprint
-    assert sweep.SweepSpec.from_dict(fast.to_dict()) == fast
-    cfg = fast.wbc_config()
-    assert (cfg.qp_iterations, cfg.qp_split, cfg.com_kp) == (4, True, 60.0)
+    assert exact.controller == (("qp_iterations", 5), ("qp_split", False))
+    assert exact.fingerprint != plain.fingerprint
+    assert sweep.SweepSpec.from_dict(exact.to_dict()) == exact
+    cfg = exact.wbc_config()
+    assert (cfg.qp_iterations, cfg.qp_split, cfg.com_kp) == (5, False, 60.0)
+    # The defaults belong to the engine version, which the fingerprint holds: a folder
+    # made under other defaults is not resumed with these.
+    fp = plain.fingerprint
+    monkeypatch.setattr(sweep, "ENGINE_VERSION", sweep.ENGINE_VERSION - 1)
+    assert sweep.SweepSpec.from_dict(base_dict()).fingerprint != fp
 
 
 def test_physics_table_is_recorded_and_builds_the_model_with_its_solver_caps():
@@ -475,23 +483,23 @@ def test_physics_table_is_recorded_and_builds_the_model_with_its_solver_caps():
     from mjx_landing.model import HumanoidParams
 
     plain = sweep.SweepSpec.from_dict(base_dict())
-    same = sweep.SweepSpec.from_dict(base_dict(physics={"solver_iterations": 8}))  # default
+    same = sweep.SweepSpec.from_dict(base_dict(physics={"solver_iterations": 4}))  # default
     caps = sweep.SweepSpec.from_dict(
-        base_dict(physics={"solver_iterations": 4, "ls_iterations": 3})
+        base_dict(physics={"solver_iterations": 8, "ls_iterations": 3})
     )
     assert "physics" not in plain.to_dict() and same.fingerprint == plain.fingerprint
-    assert caps.physics == (("ls_iterations", 3), ("solver_iterations", 4))
+    assert caps.physics == (("ls_iterations", 3), ("solver_iterations", 8))
     assert caps.fingerprint != plain.fingerprint
     assert sweep.SweepSpec.from_dict(caps.to_dict()) == caps
     params = caps.physics_params()
-    assert (params.solver_iterations, params.ls_iterations) == (4, 3)
+    assert (params.solver_iterations, params.ls_iterations) == (8, 3)
     assert params.timestep == HumanoidParams().timestep
     assert plain.physics_params() == HumanoidParams()
 
     runner = experiment.ChunkRunner(2, verbose=False, params=params)
     c = runner._compiled("exp2", {}, 10, compile=False)
-    assert (c.setup.m_c.opt.iterations, c.setup.m_c.opt.ls_iterations) == (4, 3)
-    assert (c.mx.opt.iterations, c.mx.opt.ls_iterations) == (4, 3)
+    assert (c.setup.m_c.opt.iterations, c.setup.m_c.opt.ls_iterations) == (8, 3)
+    assert (c.mx.opt.iterations, c.mx.opt.ls_iterations) == (8, 3)
     # Both experiments still share one program under the caps (their chunks may mix).
     mixed = sweep.SweepSpec.from_dict({**caps.to_dict(), "experiments": [
         {"name": "a", "terrain": "exp1"}, {"name": "b", "terrain": "exp2"}]})  # fmt: skip
