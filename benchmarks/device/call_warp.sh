@@ -1,0 +1,26 @@
+#!/bin/bash
+# Device call 2 (the same warm machine as call_controller_levers.sh): MJX's Warp
+# implementation against its JAX implementation, physics only, the walking scene on one
+# terrain. warp-lang 1.18.0 (what mujoco-mjx 3.17 names) arrives in two halves:
+# warp.so xz-compressed and split over calls 1 and 2, the Python part here.
+# warp-clang.so (CPU kernels only) is left out.
+[ -f .keep/site/mujoco/__init__.py ] || { echo "call 1's .keep/ is gone: not the same machine"; exit 3; }
+cat .keep/warp.so.xz.part_aa .warpb/warp.so.xz.part_ab > /tmp/warp.so.xz && sha256sum -c .warpb/warp.so.xz.sha256 || exit 4
+tar xJf .warpb/warp_py.tar.xz -C .keep/site && xz -dc /tmp/warp.so.xz > .keep/site/warp/bin/warp.so && ls -la .keep/site/warp/bin
+export PYTHONPATH=$PWD/.keep/site:$PWD PYTHONUNBUFFERED=1 JAX_COMPILATION_CACHE_DIR=$PWD/.keep/jaxcache
+python3 -c "import warp as wp; wp.init(); print('warp', wp.config.version, wp.get_cuda_devices())" 2>&1 | tail -3
+t0=$(date +%s)
+for B in ${BATCHES:-4096 16384}; do
+timeout ${T:-260} python3 - $B <<'PY' 2>&1 | tee -a $OUT/warp.log
+import json, os, sys, jax
+from mjx_landing import bench
+B = int(sys.argv[1])
+progs = bench.programs(B, ticks=1, physics_steps=1)
+row = bench.warp_vs_jax(progs.m_c, B, 600)
+row.update(batch=B, device=str(jax.devices()[0].device_kind))
+print(json.dumps(row))
+with open(os.path.join(os.environ["OUT"], f"warp_{B}.json"), "w") as f:
+    json.dump(row, f, indent=2)
+PY
+echo "B=$B done at $(( $(date +%s) - t0 )) s" | tee -a $OUT/warp.log
+done
