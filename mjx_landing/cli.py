@@ -491,14 +491,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="K=V,...",
         help="whole-body controller settings (wbc.WBCConfig fields), e.g. "
-        "qp_iterations=4,qp_split=true; recorded with the sweep",
+        "qp_iterations=5,qp_split=false; recorded with the sweep",
     )
     p_t2.add_argument(
         "--physics",
         default=None,
         metavar="K=V,...",
         help="MJX constraint-solver caps (model.HumanoidParams solver_iterations, "
-        "ls_iterations), e.g. solver_iterations=4,ls_iterations=4; recorded with the sweep",
+        "ls_iterations), default 4 and 4, e.g. solver_iterations=8,ls_iterations=8; recorded",
     )
     sweep_flags(p_t2)
     cluster_flags(p_t2)
