@@ -111,7 +111,16 @@ def same_scene_physics(m_c, B: int, steps: int, impl: str) -> dict:
     mujoco.mj_resetDataKeyframe(m_c, d_c, 0)
     mujoco.mj_forward(m_c, d_c)
     mx = mjx.put_model(m_c, impl=impl)
-    d1 = mjx.put_data(m_c, d_c, impl=impl)
+    sizes = {}
+    if impl == "warp":
+        # Warp allocates contacts for all worlds of the batch together (naconmax) and
+        # constraint rows per world (njmax); its defaults (48 contacts in all) overflow
+        # past a few rollouts, and it then drops contacts: the robot falls through the
+        # ground (seen on an H200 at B = 8192). Give it what the JAX implementation
+        # allocates per world, for every rollout.
+        dj = mjx.put_data(m_c, d_c, impl="jax")._impl
+        sizes = {"naconmax": B * int(dj.contact.dist.shape[0]), "njmax": int(dj.efc_J.shape[0])}
+    d1 = mjx.put_data(m_c, d_c, impl=impl, **sizes)
     q0 = jnp.broadcast_to(d1.qpos, (B,) + d1.qpos.shape)
     q0 = q0.at[:, 2].add(1e-3 * jnp.arange(B, dtype=q0.dtype) / B)
 
@@ -135,16 +144,28 @@ def same_scene_physics(m_c, B: int, steps: int, impl: str) -> dict:
     }
 
 
+WARP_AGREE_M = 1e-3
+"""Largest qpos difference (m, rad) at which a Warp row counts as the same physics as the
+JAX one: float32 kernels of another summation order stay near 1e-7 (tests/test_bench.py)."""
+
+
 def warp_vs_jax(m_c, B: int, steps: int) -> dict:
     """Row fields: MJX-JAX and MJX-Warp physics on the same single-terrain program."""
     j = same_scene_physics(m_c, B, steps, "jax")
     w = same_scene_physics(m_c, B, steps, "warp")
+    diff = float(np.abs(w["qpos"] - j["qpos"]).max())
+    if not diff < WARP_AGREE_M:
+        # A speed of different physics is no comparison (dropped contacts did this once).
+        print(f"warning: at batch {B} MJX-Warp and MJX-JAX differ by {diff:.3g} in qpos after "
+              f"{steps} steps: the Warp speed of this row does not compare like with like",
+              flush=True)  # fmt: skip
     return {
         "same_scene_jax_physics_steps_per_s": j["steps_per_s"],
         "warp_physics_steps_per_s": w["steps_per_s"],
         "warp_compile_s": w["compile_s"],
         "warp_speedup_vs_jax": w["steps_per_s"] / j["steps_per_s"],
-        "warp_vs_jax_max_abs_qpos_diff": float(np.abs(w["qpos"] - j["qpos"]).max()),
+        "warp_vs_jax_max_abs_qpos_diff": diff,
+        "warp_agrees_with_jax": diff < WARP_AGREE_M,
     }
 
 

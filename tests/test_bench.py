@@ -43,9 +43,12 @@ def test_bench_warp_without_warp_says_how_to_get_it(capsys):
 
 @pytest.mark.skipif(not bench.warp_available(), reason="needs warp-lang")
 def test_warp_physics_matches_jax_physics():
-    progs = bench.programs(2, ticks=2, physics_steps=4)
-    row = bench.warp_vs_jax(progs.m_c, 2, 100)
+    """8 rollouts: more contacts in all than Warp allocates by default (48), which it
+    would drop (the robot then falls through the ground)."""
+    B = 8
+    progs = bench.programs(B, ticks=2, physics_steps=4)
+    row = bench.warp_vs_jax(progs.m_c, B, 100)
     assert row["warp_physics_steps_per_s"] > 0
-    assert row["warp_vs_jax_max_abs_qpos_diff"] < WARP_QPOS_TOL
-    j = bench.same_scene_physics(progs.m_c, 2, 100, "jax")["qpos"]
-    assert np.isfinite(j).all() and j[0, 2] != j[1, 2]  # the two rollouts differ
+    assert row["warp_vs_jax_max_abs_qpos_diff"] < WARP_QPOS_TOL and row["warp_agrees_with_jax"]
+    j = bench.same_scene_physics(progs.m_c, B, 100, "jax")["qpos"]
+    assert np.isfinite(j).all() and j[0, 2] != j[1, 2]  # the rollouts differ

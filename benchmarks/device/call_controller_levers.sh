@@ -2,11 +2,11 @@
 # Device call 1 (a fresh machine; benchmarks/device/prepare.sh builds what it carries):
 # the controller's share at batch 16384 with the defaults, with and without the QP's
 # Gondzio corrector, then batch 32768 and, if time is left, where the time goes (trace).
-# Also stashes the first half of warp-lang for call_warp.sh (.keep/ is git-excluded and
-# stays on a warm machine between calls).
-mkdir -p .keep && cp .warpa/* .keep/ && ls -la .keep
-python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target .keep/site .whl_min/*.whl >/dev/null 2>&1 || exit 1
-export PYTHONPATH=$PWD/.keep/site:$PWD PYTHONUNBUFFERED=1 JAX_COMPILATION_CACHE_DIR=$PWD/.keep/jaxcache
+# Also stashes the first half of warp-lang for call_warp.sh in /tmp/keep/, which stays on
+# a warm machine between calls (the repository's ignored folders do not).
+mkdir -p /tmp/keep && cp .warpa/* /tmp/keep/ && ls -la /tmp/keep
+python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/keep/site .whl_min/*.whl >/dev/null 2>&1 || exit 1
+export PYTHONPATH=/tmp/keep/site:$PWD PYTHONUNBUFFERED=1 JAX_COMPILATION_CACHE_DIR=/tmp/keep/jaxcache
 F="import warp\|import mujoco_warp"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee $OUT/device.txt
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" 2>&1 | grep -v "$F"

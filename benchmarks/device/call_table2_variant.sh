@@ -4,8 +4,8 @@
 # solver caps 4/4), compile included, and its verdicts against the session-9 run of the
 # defaults and the H200 run of the engine-1 defaults.
 V=${V:?set V}
-[ -f .keep/site/mujoco/__init__.py ] || python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target .keep/site .whl_min/*.whl >/dev/null 2>&1 || exit 1
-export PYTHONPATH=$PWD/.keep/site:$PWD PYTHONUNBUFFERED=1 MJX_LANDING_CACHE_DIR=
+[ -f /tmp/keep/site/mujoco/__init__.py ] || python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/keep/site .whl_min/*.whl >/dev/null 2>&1 || exit 1
+export PYTHONPATH=/tmp/keep/site:$PWD PYTHONUNBUFFERED=1 MJX_LANDING_CACHE_DIR=
 F="import warp\|import mujoco_warp\|Failed to import"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
 t0=$(date +%s)

@@ -4,10 +4,10 @@
 # terrain. warp-lang 1.18.0 (what mujoco-mjx 3.17 names) arrives in two halves:
 # warp.so xz-compressed and split over calls 1 and 2, the Python part here.
 # warp-clang.so (CPU kernels only) is left out.
-[ -f .keep/site/mujoco/__init__.py ] || { echo "call 1's .keep/ is gone: not the same machine"; exit 3; }
-cat .keep/warp.so.xz.part_aa .warpb/warp.so.xz.part_ab > /tmp/warp.so.xz && sha256sum -c .warpb/warp.so.xz.sha256 || exit 4
-tar xJf .warpb/warp_py.tar.xz -C .keep/site && xz -dc /tmp/warp.so.xz > .keep/site/warp/bin/warp.so && ls -la .keep/site/warp/bin
-export PYTHONPATH=$PWD/.keep/site:$PWD PYTHONUNBUFFERED=1 JAX_COMPILATION_CACHE_DIR=$PWD/.keep/jaxcache
+[ -f /tmp/keep/site/mujoco/__init__.py ] || { echo "call 1's /tmp/keep/ is gone: not the same machine"; exit 3; }
+cat /tmp/keep/warp.so.xz.part_aa .warpb/warp.so.xz.part_ab > /tmp/warp.so.xz && sha256sum -c .warpb/warp.so.xz.sha256 || exit 4
+tar xJf .warpb/warp_py.tar.xz -C /tmp/keep/site && mkdir -p /tmp/keep/site/warp/bin && xz -dc /tmp/warp.so.xz > /tmp/keep/site/warp/bin/warp.so && ls -la /tmp/keep/site/warp/bin
+export PYTHONPATH=/tmp/keep/site:$PWD PYTHONUNBUFFERED=1 JAX_COMPILATION_CACHE_DIR=/tmp/keep/jaxcache
 python3 -c "import warp as wp; wp.init(); print('warp', wp.config.version, wp.get_cuda_devices())" 2>&1 | tail -3
 t0=$(date +%s)
 for B in ${BATCHES:-4096 16384}; do

@@ -5,14 +5,14 @@
 # mujoco-mjx 3.17's `warp` extra names) in two halves that each fit one call's 64 MiB:
 # warp.so xz-compressed and split into .warpa/ (with .whl_min in call 1) and .warpb/
 # (with warp's Python files in call 2). warp-clang.so (CPU kernels only) is left out.
-# Then, back to back on one warm machine (call 2 reads what call 1 left in .keep/):
+# Then, back to back on one warm machine (call 2 reads what call 1 left in /tmp/keep/):
 #   run: BUDGET=340 bash benchmarks/device/call_controller_levers.sh
 #        carry [".whl_min", ".warpa"]
 #   run: bash benchmarks/device/call_warp.sh            carry [".warpb"]
 #   run: V=qp_correctors=0 N=250 bash benchmarks/device/call_table2_variant.sh  carry [".whl_min"]
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-for p in /.whl_min/ /.warpa/ /.warpb/ /.keep/ /out_gpu/; do
+for p in /.whl_min/ /.warpa/ /.warpb/ /out_gpu/; do
   grep -qxF "$p" .git/info/exclude 2>/dev/null || echo "$p" >> .git/info/exclude
 done
 PLAT="--platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 --platform manylinux2014_x86_64 --platform any"
