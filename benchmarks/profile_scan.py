@@ -140,7 +140,7 @@ def main(argv=None):
     from mjx_landing import sweep
 
     caps = parse_variant(args.physics) if args.physics else {}
-    params = sweep.physics_params(caps, "--physics") if caps else None
+    params = sweep.physics_params(caps, "--physics")  # the defaults for no caps
     dev = jax.devices()[0]
     print(
         f"device {dev.platform}:{dev.device_kind}, batch {B}, {T} control ticks, "

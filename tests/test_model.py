@@ -188,7 +188,13 @@ def test_params_validation():
     assert mb.key_qpos[0, 2] > model_lib.build_model().key_qpos[0, 2] + 0.04
 
 
-def test_mjx_step_matches_mujoco():
+@pytest.fixture(scope="module")
+def m8() -> mujoco.MjModel:
+    """The model with solver caps 8/8, at which both solvers converge on `_perturbed_home`."""
+    return model_lib.build_model(model_lib.HumanoidParams(solver_iterations=8, ls_iterations=8))
+
+
+def test_mjx_step_matches_mujoco(m8):
     """One and 20 `mjx.step`s (float32) from a perturbed `home` agree with `mj_step` (float64).
 
     With solver caps at which both converge (8/8). This state has no warm start, and
@@ -208,7 +214,7 @@ def test_mjx_step_matches_mujoco():
     import jax
     from mujoco import mjx
 
-    m = model_lib.build_model(model_lib.HumanoidParams(solver_iterations=8, ls_iterations=8))
+    m = m8
     d = _perturbed_home(m)
     mx = mjx.put_model(m)
     dx = mjx.put_data(m, d)
@@ -246,14 +252,13 @@ def _perturbed_home(m) -> mujoco.MjData:
     return d
 
 
-def test_default_caps_stop_early_here(m):
+def test_default_caps_stop_early_here(m, m8):
     """The reason `test_mjx_step_matches_mujoco` sets its own caps: on its cold state
     MuJoCo C's Newton solver runs into the default cap of 4, where with caps 8/8 it stops
     by itself after 5, and its step then lies measurably off the converged one."""
     assert (m.opt.iterations, m.opt.ls_iterations) == (4, 4)
     d = _perturbed_home(m)
     mujoco.mj_step(m, d)
-    m8 = model_lib.build_model(model_lib.HumanoidParams(solver_iterations=8, ls_iterations=8))
     d8 = _perturbed_home(m8)
     mujoco.mj_step(m8, d8)
     assert d.solver_niter[0] == 4 and d8.solver_niter[0] == 5
