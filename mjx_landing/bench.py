@@ -10,7 +10,8 @@ core, so the speed-up is a ratio measured side by side.
 With ``--warp`` (needs ``warp-lang``), each row also times MJX's Warp implementation
 (``impl="warp"``) against its JAX implementation on one and the same program: the
 walking scene on a single terrain (Warp's model is not vmapped over terrains here),
-zero torque, from ``home``, and reports the largest qpos difference between the two. The
+zero torque, from ``home``, and reports the largest qpos difference between the two and
+each one's distance from MuJoCo C (float64) on a sample of the rollouts. The
 closed loop itself stays on the JAX implementation: it reads that implementation's
 contact list and acceleration stage and splits ``mjx.step`` around the controller, and
 it is what gradients go through.
@@ -144,28 +145,78 @@ def same_scene_physics(m_c, B: int, steps: int, impl: str) -> dict:
     }
 
 
-WARP_AGREE_M = 1e-3
-"""Largest qpos difference (m, rad) at which a Warp row counts as the same physics as the
-JAX one: float32 kernels of another summation order stay near 1e-7 (tests/test_bench.py)."""
+WARP_VS_C_FACTOR = 2.0
+"""A Warp row compares like with like when Warp's final qpos is at most this many times
+as far from MuJoCo C's (float64, the reference both implement) as the JAX
+implementation's is, on the same rollouts. Not a fixed distance: this scene (the robot
+falls at zero torque and folds onto the ground) amplifies float32 round-off from 1e-7
+after 200 steps to about 1e-4 after 400 and 1e-3 after 600, in either implementation
+(2-core CPU, 8 rollouts: JAX-C up to 6.5e-4, Warp-C up to 8.5e-4, Warp-JAX up to 1.5e-3
+after 600 steps), while different physics (Warp's contact buffer overflowing once let
+the robots fall through the ground: 1.49 m) is far from C where JAX is not."""
+
+C_REFERENCE_ROLLOUTS = 32
+"""Rollouts stepped in MuJoCo C for a Warp row: this many evenly spaced over the batch,
+and as many again where Warp and JAX differ most."""
+
+
+def c_final_qpos(m_c, dz: np.ndarray, steps: int) -> np.ndarray:
+    """Final qpos (len(dz), nq) of MuJoCo C (float64) from `home` raised by dz metres,
+    `steps` steps at zero torque: the starts of `same_scene_physics`."""
+    import mujoco
+
+    out = []
+    for h in dz:
+        d = mujoco.MjData(m_c)
+        mujoco.mj_resetDataKeyframe(m_c, d, 0)
+        d.qpos[2] += float(h)
+        for _ in range(steps):
+            mujoco.mj_step(m_c, d)
+        out.append(d.qpos.copy())
+    return np.array(out).reshape(len(dz), m_c.nq)
+
+
+def reference_rollouts(diff_per_rollout: np.ndarray, k: int = C_REFERENCE_ROLLOUTS) -> np.ndarray:
+    """Sorted rollout indices for the C reference: k evenly spaced and the k where the
+    two implementations differ most (the ones a verdict hinges on)."""
+    B = len(diff_per_rollout)
+    spread = np.linspace(0, B - 1, min(k, B)).round().astype(int)
+    worst = np.argsort(diff_per_rollout)[::-1][:k]
+    return np.unique(np.concatenate([spread, worst]))
+
+
+def same_physics(jax_vs_c: float, warp_vs_c: float) -> bool:
+    """Whether Warp is about as close to MuJoCo C as JAX is (WARP_VS_C_FACTOR); the 1e-6
+    floor keeps two implementations that both match C to round-off from failing."""
+    return bool(warp_vs_c <= WARP_VS_C_FACTOR * max(jax_vs_c, 1e-6))
 
 
 def warp_vs_jax(m_c, B: int, steps: int) -> dict:
-    """Row fields: MJX-JAX and MJX-Warp physics on the same single-terrain program."""
+    """Row fields: MJX-JAX and MJX-Warp physics on the same single-terrain program, and
+    both against MuJoCo C on `reference_rollouts` of them."""
     j = same_scene_physics(m_c, B, steps, "jax")
     w = same_scene_physics(m_c, B, steps, "warp")
-    diff = float(np.abs(w["qpos"] - j["qpos"]).max())
-    if not diff < WARP_AGREE_M:
+    per = np.abs(w["qpos"] - j["qpos"]).max(axis=1)
+    idx = reference_rollouts(per)
+    qc = c_final_qpos(m_c, 1e-3 * idx / B, steps)
+    jax_c = float(np.abs(j["qpos"][idx] - qc).max())
+    warp_c = float(np.abs(w["qpos"][idx] - qc).max())
+    same = same_physics(jax_c, warp_c)
+    if not same:
         # A speed of different physics is no comparison (dropped contacts did this once).
-        print(f"warning: at batch {B} MJX-Warp and MJX-JAX differ by {diff:.3g} in qpos after "
-              f"{steps} steps: the Warp speed of this row does not compare like with like",
-              flush=True)  # fmt: skip
+        print(f"warning: at batch {B} MJX-Warp ends {warp_c:.3g} from MuJoCo C after {steps} "
+              f"steps, MJX-JAX {jax_c:.3g}: the Warp speed of this row does not compare "
+              "like with like", flush=True)  # fmt: skip
     return {
         "same_scene_jax_physics_steps_per_s": j["steps_per_s"],
         "warp_physics_steps_per_s": w["steps_per_s"],
         "warp_compile_s": w["compile_s"],
         "warp_speedup_vs_jax": w["steps_per_s"] / j["steps_per_s"],
-        "warp_vs_jax_max_abs_qpos_diff": diff,
-        "warp_agrees_with_jax": diff < WARP_AGREE_M,
+        "warp_vs_jax_max_abs_qpos_diff": float(per.max()),
+        "jax_vs_c_max_abs_qpos_diff": jax_c,
+        "warp_vs_c_max_abs_qpos_diff": warp_c,
+        "c_reference_rollouts": int(len(idx)),
+        "warp_as_close_to_c_as_jax": same,
     }
 
 
@@ -303,13 +354,16 @@ def markdown(rows: list[dict]) -> str:
         out += (
             "\nMJX Warp vs MJX JAX, physics only, one terrain, same program:\n\n"
             "| batch | JAX steps/s | Warp steps/s | Warp / JAX | Warp compile [s] | "
-            "max abs qpos diff |\n|---|---|---|---|---|---|\n"
+            "max abs qpos diff Warp-JAX | JAX-C | Warp-C | like with like |\n"
+            "|---|---|---|---|---|---|---|---|---|\n"
         )
         for r in warp_rows:
             out += (
                 f"| {r['batch']} | {r['same_scene_jax_physics_steps_per_s']:,.0f} | "
                 f"{r['warp_physics_steps_per_s']:,.0f} | {r['warp_speedup_vs_jax']:.2f} | "
-                f"{r['warp_compile_s']:.0f} | {r['warp_vs_jax_max_abs_qpos_diff']:.1e} |\n"
+                f"{r['warp_compile_s']:.0f} | {r['warp_vs_jax_max_abs_qpos_diff']:.1e} | "
+                f"{r['jax_vs_c_max_abs_qpos_diff']:.1e} | {r['warp_vs_c_max_abs_qpos_diff']:.1e} | "
+                f"{'yes' if r['warp_as_close_to_c_as_jax'] else 'NO'} |\n"
             )
     return out
 

@@ -41,6 +41,31 @@ def test_bench_warp_without_warp_says_how_to_get_it(capsys):
     assert "pip install warp-lang" in err and err.count("\n") == 0
 
 
+def test_like_with_like_is_judged_against_mujoco_c():
+    """Warp counts as the same physics when it is about as close to MuJoCo C as JAX is:
+    both far from C (float32 round-off amplified by the fall) passes; Warp far where JAX
+    is close (dropped contacts: 1.49 m) fails; both at round-off passes."""
+    assert bench.same_physics(jax_vs_c=6.5e-4, warp_vs_c=8.5e-4)
+    assert not bench.same_physics(jax_vs_c=6.5e-4, warp_vs_c=1.49)
+    assert not bench.same_physics(jax_vs_c=1e-5, warp_vs_c=1e-3)
+    assert bench.same_physics(jax_vs_c=0.0, warp_vs_c=1e-6)
+    # The sample: evenly spread plus the rollouts where the two differ most.
+    diff = np.zeros(100)
+    diff[[3, 57]] = [1.0, 2.0]
+    idx = bench.reference_rollouts(diff, k=4)
+    assert {0, 33, 66, 99, 3, 57} <= set(idx.tolist()) and (np.diff(idx) > 0).all()
+    assert len(bench.reference_rollouts(np.zeros(3), k=4)) == 3
+
+
+def test_c_reference_starts_where_the_mjx_rollouts_start():
+    """`c_final_qpos` with 0 steps is `home` raised by dz: the MJX starts."""
+    progs = bench.programs(2, ticks=1, physics_steps=1)
+    q = bench.c_final_qpos(progs.m_c, np.array([0.0, 1e-3]), 0)
+    assert q.shape == (2, progs.m_c.nq)
+    np.testing.assert_allclose(q[1] - q[0], np.eye(progs.m_c.nq)[2] * 1e-3, atol=1e-12)
+    np.testing.assert_allclose(q[0], progs.m_c.key_qpos[0], atol=0)
+
+
 @pytest.mark.skipif(not bench.warp_available(), reason="needs warp-lang")
 def test_warp_physics_matches_jax_physics():
     """8 rollouts: more contacts in all than Warp allocates by default (48), which it
@@ -49,6 +74,8 @@ def test_warp_physics_matches_jax_physics():
     progs = bench.programs(B, ticks=2, physics_steps=4)
     row = bench.warp_vs_jax(progs.m_c, B, 100)
     assert row["warp_physics_steps_per_s"] > 0
-    assert row["warp_vs_jax_max_abs_qpos_diff"] < WARP_QPOS_TOL and row["warp_agrees_with_jax"]
+    assert row["warp_vs_jax_max_abs_qpos_diff"] < WARP_QPOS_TOL
+    assert row["warp_as_close_to_c_as_jax"] and row["c_reference_rollouts"] == B
+    assert row["jax_vs_c_max_abs_qpos_diff"] < WARP_QPOS_TOL
     j = bench.same_scene_physics(progs.m_c, B, 100, "jax")["qpos"]
     assert np.isfinite(j).all() and j[0, 2] != j[1, 2]  # the rollouts differ

@@ -11,16 +11,18 @@ export PYTHONPATH=/tmp/keep/site:$PWD PYTHONUNBUFFERED=1 JAX_COMPILATION_CACHE_D
 python3 -c "import warp as wp; wp.init(); print('warp', wp.config.version, wp.get_cuda_devices())" 2>&1 | tail -3
 t0=$(date +%s)
 for B in ${BATCHES:-4096 16384}; do
-timeout ${T:-260} python3 - $B <<'PY' 2>&1 | tee -a $OUT/warp.log
+for S in ${STEPS:-600}; do
+timeout ${T:-260} python3 - $B $S <<'PY' 2>&1 | grep -v "^Module \|iterations limit reached\|warn_overflow" | tee -a $OUT/warp.log
 import json, os, sys, jax
 from mjx_landing import bench
-B = int(sys.argv[1])
+B, S = int(sys.argv[1]), int(sys.argv[2])
 progs = bench.programs(B, ticks=1, physics_steps=1)
-row = bench.warp_vs_jax(progs.m_c, B, 600)
-row.update(batch=B, device=str(jax.devices()[0].device_kind))
+row = bench.warp_vs_jax(progs.m_c, B, S)
+row.update(batch=B, steps=S, device=str(jax.devices()[0].device_kind))
 print(json.dumps(row))
-with open(os.path.join(os.environ["OUT"], f"warp_{B}.json"), "w") as f:
+with open(os.path.join(os.environ["OUT"], f"warp_{B}_{S}steps.json"), "w") as f:
     json.dump(row, f, indent=2)
 PY
-echo "B=$B done at $(( $(date +%s) - t0 )) s" | tee -a $OUT/warp.log
+echo "B=$B steps=$S done at $(( $(date +%s) - t0 )) s" | tee -a $OUT/warp.log
+done
 done
