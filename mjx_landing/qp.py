@@ -224,6 +224,11 @@ class Settings(NamedTuple):
     """Iterations per step of the solver's `lax.scan` (its `unroll`): values unchanged;
     more means fewer loop trips and more fusion across iterations on a GPU, and a longer
     compile."""
+    factor: str = "xla"
+    """How the inverse Cholesky factors are computed: "xla" (`jnp.linalg.cholesky`, then
+    `_tri_inv`), "pallas" (one Triton kernel per factorization, `cholinv.inv_chol`;
+    float32 on a GPU) or "pallas-interpret" (that kernel through Pallas' interpreter: any
+    backend, slow; for tests). The same arithmetic up to rounding."""
     unrolled_gradient: bool = False
     """Differentiate the fixed-iteration map itself: no `stop_gradient` on the step
     lengths, the centring parameter, the mu floor and rho. The default (False) gives the
@@ -418,7 +423,21 @@ def _regularized(M, rel, absolute):
     return M + jnp.diag(rel * jnp.abs(jnp.diagonal(M)) + absolute)
 
 
-def _factor(d: _Data, st: _State, reg, reg_dual, weight_max) -> _Factor:
+FACTORS = ("xla", "pallas", "pallas-interpret")
+"""The values of Settings.factor."""
+
+
+def _inv_factor(M, factor: str):
+    """L^-1 of the Cholesky factor L of each SPD matrix in M (..., n, n)."""
+    if factor == "xla":
+        L = jnp.linalg.cholesky(M)
+        return jax.vmap(_tri_inv)(L) if M.ndim == 3 else _tri_inv(L)
+    from mjx_landing import cholinv
+
+    return cholinv.inv_chol(M, interpret=factor == "pallas-interpret")
+
+
+def _factor(d: _Data, st: _State, reg, reg_dual, weight_max, factor: str = "xla") -> _Factor:
     """Factor the Newton system at `st`.
 
     Bound rows are eliminated into K = P + rho A'A + diag(z/s of the bound rows) (fixed
@@ -446,9 +465,9 @@ def _factor(d: _Data, st: _State, reg, reg_dual, weight_max) -> _Factor:
         k = d.split
         N = _half(n, k)
         blocks = jnp.stack([_pad_identity(K[:k, :k], N), _pad_identity(K[k:, k:], N)])
-        Li = jax.vmap(_tri_inv)(jnp.linalg.cholesky(blocks))
+        Li = _inv_factor(blocks, factor)
     else:
-        Li = _tri_inv(jnp.linalg.cholesky(K))
+        Li = _inv_factor(K, factor)
     V = _li_mul(d, Li, d.Cf.T)
     S = V.T @ V
     # G rows: + s/z (inverse weight, >= 1/weight_max); absent rows: 1 (their C row is 0).
@@ -456,7 +475,7 @@ def _factor(d: _Data, st: _State, reg, reg_dual, weight_max) -> _Factor:
     inv_w = jnp.where(act[:m_in], st.s[:m_in] / z_g, 1.0)
     extra = jnp.concatenate([jnp.zeros((m_eq,), S.dtype), inv_w])
     S = S + jnp.diag(extra)
-    Lsi = _tri_inv(jnp.linalg.cholesky(_regularized(S, reg_dual, reg_dual)))
+    Lsi = _inv_factor(_regularized(S, reg_dual, reg_dual), factor)
     return _Factor(Li, V, Lsi)
 
 
@@ -535,7 +554,7 @@ def _ipm_step(d: _Data, st: _State, mu_min, s: Settings, reg, reg_dual, weight_m
     """
     act = d.act
     n_act = jnp.maximum(jnp.sum(act), 1).astype(st.x.dtype)
-    fac = _factor(d, st, reg, reg_dual, weight_max)
+    fac = _factor(d, st, reg, reg_dual, weight_max, s.factor)
     r_d, r_e, r_i = _residuals(d, st)
     sz = jnp.where(act, st.s * st.z, 0.0)
     mu = jnp.sum(sz) / n_act
@@ -701,6 +720,19 @@ def _solve_impl(qp, iterations, warm_start, settings, trace):
     if warm_start is not None:
         _check_warm_start(warm_start, n, m_eq, m_in)
     f64 = jnp.finfo(dtype).bits == 64
+    if settings.factor not in FACTORS:
+        raise ValueError(f"Settings.factor must be one of {FACTORS}, got {settings.factor!r}")
+    if settings.factor != "xla":
+        if f64:
+            raise ValueError(
+                f"Settings.factor={settings.factor!r} computes in float32 and this QP is "
+                "float64: use factor='xla' for float64 problems."
+            )
+        if settings.factor == "pallas" and jax.default_backend() != "gpu":
+            raise ValueError(
+                "Settings.factor='pallas' runs a Triton kernel and needs a GPU; on "
+                f"{jax.default_backend()!r} use 'xla' (or 'pallas-interpret' to test it)."
+            )
     reg, reg_dual, mu_floor = settings.reg[f64], settings.reg_dual[f64], settings.mu_floor[f64]
     weight_max = settings.weight_max[f64]
 

@@ -78,6 +78,11 @@ class WBCConfig:
     # 2 nu = 44 inequality rows in the QP they roughly halve the solver's speed (Schur
     # complement of 62 instead of 18 rows), so they are off by default.
     torque_limits_in_qp: bool = False
+    # The QP's inverse Cholesky factors in one Pallas (Triton) kernel per factorization
+    # instead of XLA's Cholesky and triangular inverse (qp.Settings.factor, cholinv.py):
+    # fewer kernel launches per tick on a GPU, the same arithmetic up to rounding.
+    # GPU only; off until it is measured in the loop.
+    qp_pallas: bool = False
     # Exact derivative of the unrolled QP (qp.Settings.unrolled_gradient) for gradient
     # tuning; the simulated values are the same either way.
     qp_unrolled_gradient: bool = False
@@ -94,9 +99,14 @@ class WBCConfig:
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
-            if name in ("torque_limits_in_qp", "qp_unrolled_gradient", "qp_split"):
+            if name in ("torque_limits_in_qp", "qp_unrolled_gradient", "qp_split", "qp_pallas"):
                 if not isinstance(value, bool):
                     raise InvalidConfig(f"WBCConfig.{name} must be True or False, got {value!r}.")
+                if name == "qp_pallas" and value and jax.default_backend() != "gpu":
+                    raise InvalidConfig(
+                        "WBCConfig.qp_pallas runs a Triton kernel and needs a GPU; JAX's "
+                        f"backend here is {jax.default_backend()!r}: leave qp_pallas out."
+                    )
             elif name in ("qp_iterations", "qp_correctors", "qp_unroll"):
                 low = 1 if name == "qp_unroll" else 0
                 if not isinstance(value, int) or isinstance(value, bool) or value < low:
@@ -290,6 +300,7 @@ def _qp_settings(cfg: WBCConfig, nv: int) -> qp_lib.Settings:
         unroll=cfg.qp_unroll,
         unrolled_gradient=cfg.qp_unrolled_gradient,
         split=nv if cfg.qp_split else 0,
+        factor="pallas" if cfg.qp_pallas else "xla",
     )
 
 

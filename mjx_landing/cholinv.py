@@ -1,0 +1,139 @@
+"""Inverse Cholesky factors of stacks of small SPD matrices in one Pallas kernel.
+
+The QP (qp.py) needs W = L^-1 for A = L L' of its Newton blocks and Schur complement
+every iteration. On XLA that is `jnp.linalg.cholesky` followed by `qp._tri_inv`: on an
+H100 the batched Cholesky alone ran as 13 kernel launches per 60 x 60 factorization
+(46 us each at batch 8192, reports/bench/profile_scan_h100_s6.log), and the recursive
+doubling of `_tri_inv` adds slices, matmuls and concatenations per level. Here one
+Triton kernel (Pallas) does both for a block of matrices held in registers: the
+right-looking Cholesky, with each elimination step applied to the identity alongside,
+so that W comes out directly (column j: d = sqrt(A_jj), l = A[j+1:, j] / d; row j of
+W divided by d; rows i > j of W minus l_i times it; A[j+1:, j+1:] minus l l'). That
+is forward substitution done column by column, the same arithmetic a triangular
+inverse does, in one launch with one read of A and one write of W.
+
+`inv_chol` is differentiable (a custom JVP: dW = -Phi(W dA W') W, Phi = lower triangle
+with the diagonal halved) and vmappable (a custom vmap rule: a batch axis joins the
+stack of matrices, so a vmapped QP still makes one launch). Only the lower triangle of
+A is read, after symmetrizing, as `jnp.linalg.cholesky` does.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+
+__all__ = ["BLOCK", "NUM_WARPS", "inv_chol"]
+
+BLOCK = 4
+"""Matrices per kernel program (a power of 2); see benchmarks/device/cholinv_bench.py."""
+NUM_WARPS = 2
+"""Warps per kernel program."""
+
+
+def _kernel(a_ref, w_ref):
+    A = a_ref[...].astype(jnp.float32)  # (bb, n, n)
+    bb, n, _ = A.shape
+    # Pallas' Triton lowering has no slices or transposes: rows and columns are picked
+    # with one-hot masks and reductions, and kept as (bb, n, 1) / (bb, 1, n) tiles.
+    ri = jax.lax.broadcasted_iota(jnp.int32, (1, n, 1), 1)
+    ci = jax.lax.broadcasted_iota(jnp.int32, (1, 1, n), 2)
+    W = jnp.broadcast_to((ri == ci).astype(jnp.float32), (bb, n, n))
+    for j in range(n):
+        e_c = (ci == j).astype(jnp.float32)
+        e_r = (ri == j).astype(jnp.float32)
+        col = jnp.sum(A * e_c, axis=2, keepdims=True)  # A[:, j]
+        row = jnp.sum(A * e_r, axis=1, keepdims=True)  # A[j, :], equal: A stays symmetric
+        inv_d = jax.lax.rsqrt(jnp.sum(col * e_r, axis=1, keepdims=True))  # 1 / L_jj
+        l_c = jnp.where(ri > j, col * inv_d, 0.0)  # L[i, j] for i > j
+        l_r = jnp.where(ci > j, row * inv_d, 0.0)
+        w_j = jnp.sum(W * e_r, axis=1, keepdims=True) * inv_d  # row j of L^-1
+        W = W * (1.0 - e_r) + e_r * w_j - l_c * w_j
+        A = A - l_c * l_r
+    w_ref[...] = W.astype(w_ref.dtype)
+
+
+def _launch(A, interpret: bool, block: int, num_warps: int):
+    """W for A of shape (m, n, n), n a power of 2: one pallas_call over m / block
+    programs (the stack padded with identities to a multiple of `block`)."""
+    from jax.experimental import pallas as pl
+
+    m, n, _ = A.shape
+    pad = (-m) % block
+    if pad:
+        A = jnp.concatenate([A, jnp.broadcast_to(jnp.eye(n, dtype=A.dtype), (pad, n, n))])
+    extra = {}
+    if not interpret:
+        from jax.experimental.pallas import triton as plt
+
+        extra["compiler_params"] = plt.CompilerParams(num_warps=num_warps, num_stages=1)
+    spec = pl.BlockSpec((block, n, n), lambda i: (i, 0, 0))
+    W = pl.pallas_call(
+        _kernel,
+        out_shape=jax.ShapeDtypeStruct(A.shape, A.dtype),
+        grid=(A.shape[0] // block,),
+        in_specs=[spec],
+        out_specs=spec,
+        interpret=interpret,
+        **extra,
+    )(A)
+    return W[:m]
+
+
+def _stacked(A, interpret: bool, block: int, num_warps: int):
+    """W for A of shape (..., n, n): symmetrized, padded to a power-of-2 size with an
+    identity block (Triton tiles are powers of 2), flattened to one stack."""
+    *lead, n, _ = A.shape
+    A = 0.5 * (A + jnp.swapaxes(A, -1, -2))
+    N = 1 << max(n - 1, 0).bit_length()
+    if N != n:
+        eye = jnp.diag((jnp.arange(N) >= n).astype(A.dtype))
+        A = jnp.pad(A, [(0, 0)] * len(lead) + [(0, N - n), (0, N - n)]) + eye
+    W = _launch(A.reshape(-1, N, N), interpret, block, num_warps)
+    return W.reshape(*lead, N, N)[..., :n, :n]
+
+
+@functools.cache
+def _op(interpret: bool, block: int, num_warps: int):
+    """The differentiable, vmappable W(A) for one kernel configuration."""
+
+    @jax.custom_batching.custom_vmap
+    def primal(A):
+        return _stacked(A, interpret, block, num_warps)
+
+    @primal.def_vmap
+    def _(axis_size, in_batched, A):
+        # The batch axis (at 0) becomes one more leading axis of the stack: still one
+        # launch, however many vmaps (rollouts, the QP's two blocks) wrap the call.
+        del axis_size
+        return primal(A), True
+
+    @jax.custom_jvp
+    def f(A):
+        return primal(A)
+
+    @f.defjvp
+    def _(primals, tangents):
+        (A,), (dA,) = primals, tangents
+        W = primal(A)
+        # A = L L', W = L^-1: W dA W' = W dL + (W dL)' with W dL lower triangular, so
+        # W dL = Phi(W dA W') and dW = -W dL W.
+        dA = 0.5 * (dA + jnp.swapaxes(dA, -1, -2))
+        X = W @ dA @ jnp.swapaxes(W, -1, -2)
+        phi = jnp.tril(X) - 0.5 * jnp.eye(X.shape[-1], dtype=X.dtype) * X
+        return W, -phi @ W
+
+    return f
+
+
+def inv_chol(A, *, interpret: bool = False, block: int = BLOCK, num_warps: int = NUM_WARPS):
+    """L^-1 of the Cholesky factor of each SPD matrix in A (..., n, n), float32.
+
+    `interpret` runs the kernel through Pallas' interpreter (any backend; slow, for
+    tests on the CPU); otherwise it needs a GPU.
+    """
+    if A.dtype != jnp.float32:
+        raise ValueError(f"inv_chol computes in float32; got {A.dtype}.")
+    return _op(bool(interpret), int(block), int(num_warps))(A)

@@ -1,0 +1,143 @@
+"""`mjx_landing.cholinv`: the Pallas inverse Cholesky kernel against XLA's Cholesky and
+triangular inverse, and the QP with it against qpsolvers.
+
+On the CPU the kernel runs through Pallas' interpreter (the same kernel body, lowered to
+XLA ops); that it also lowers to Triton, as a GPU needs, is checked by exporting it for
+CUDA, which needs no GPU.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import qp_problems as qpp
+
+from mjx_landing import cholinv, wbc
+from mjx_landing import qp as qpm
+from mjx_landing.exceptions import InvalidConfig
+
+F32_EPS = float(np.finfo(np.float32).eps)
+WELL_TOL = 64 * F32_EPS
+"""|W_pallas - W_xla| / max|W| on matrices of condition ~10: both are float32 Cholesky
+inverses of another summation order, each within a few n eps of the exact one (measured
+1.5e-8 at n = 18)."""
+BACKWARD_RATIO = 8.0
+"""Worst backward error max|W A W' - I| of the kernel over that of XLA, on matrices whose
+diagonal spans 1e-6..1e9 (the QP's barrier weights): both algorithms are backward
+stable with the same order of bound; measured 4.1 (4.9e-4 against 1.2e-4)."""
+
+
+def spd(rng, *lead, n=18, spread=False):
+    X = rng.standard_normal((*lead, n, 12 if spread else n))
+    A = X @ np.swapaxes(X, -1, -2) / X.shape[-1]
+    if spread:
+        A = A + 1e-6 + (10.0 ** rng.uniform(-6, 9, (*lead, n)))[..., None] * np.eye(n)
+    else:
+        A = A + np.eye(n)
+    return A.astype(np.float32)
+
+
+def pallas(A):
+    return cholinv.inv_chol(jnp.asarray(A), interpret=True)
+
+
+def xla(A):
+    return qpm._inv_factor(jnp.asarray(A), "xla") if A.ndim <= 3 else jax.vmap(xla)(A)
+
+
+@pytest.mark.parametrize("n", [18, 32, 1], ids=["n18_padded", "n32", "n1"])
+def test_kernel_matches_xla_on_stacks(n):
+    A = spd(np.random.default_rng(n), 3, 2, n=n)
+    W = np.asarray(pallas(A))
+    ref = np.asarray(jax.vmap(xla)(jnp.asarray(A)))
+    assert W.shape == A.shape
+    assert np.abs(W - ref).max() <= WELL_TOL * np.abs(ref).max()
+    assert np.all(np.triu(W, 1) == 0)  # lower triangular, exactly
+
+
+def test_kernel_is_backward_stable_like_xla_at_the_qps_conditioning():
+    A = spd(np.random.default_rng(3), 256, n=32, spread=True)
+    A64 = A.astype(np.float64)
+
+    def backward(W):
+        W = np.asarray(W, np.float64)
+        return np.abs(W @ A64 @ np.swapaxes(W, -1, -2) - np.eye(32)).max()
+
+    assert backward(pallas(A)) <= BACKWARD_RATIO * backward(xla(A))
+
+
+def test_vmap_makes_one_launch_and_equals_the_stack():
+    A = jnp.asarray(spd(np.random.default_rng(4), 5, 2, n=32))
+    f = jax.vmap(jax.vmap(pallas))
+    assert str(jax.make_jaxpr(f)(A)).count("pallas_call") == 1
+    np.testing.assert_array_equal(np.asarray(f(A)), np.asarray(pallas(A)))
+
+
+def test_gradient_matches_xlas():
+    A = jnp.asarray(spd(np.random.default_rng(5), n=18))
+
+    def loss(f):
+        return jax.grad(lambda a: jnp.sum(jnp.sin(3.0 * f(a))))(A)
+
+    g_p, g_x = np.asarray(loss(pallas)), np.asarray(loss(xla))
+    assert np.abs(g_p - g_x).max() <= WELL_TOL * np.abs(g_x).max() * 10  # 10: the chain
+
+
+def test_kernel_lowers_to_triton_for_a_gpu():
+    """Export for CUDA: runs Pallas' Triton lowering on this machine, no GPU needed."""
+    from jax import export
+
+    f = jax.jit(lambda a: cholinv.inv_chol(a))
+    check = export.DisabledSafetyCheck.custom_call("__gpu$xla.gpu.triton")
+    exp = export.export(f, platforms=["cuda"], disabled_checks=[check])(
+        jax.ShapeDtypeStruct((2, 8, 28, 28), jnp.float32)
+    )
+    assert exp.mlir_module().count("__gpu$xla.gpu.triton") == 1
+
+
+@pytest.mark.parametrize("split", [0, 28], ids=["whole", "split"])
+def test_qp_with_the_kernel_meets_the_float32_target(split):
+    """The controller-shaped problems of tests/test_qp.py, both stances, cold, at the
+    default iteration count: against qpsolvers, to the tolerance the XLA factorization
+    meets in tests/test_qp.py."""
+    for n_stance in (1, 2):  # the stances differ in shape: one batch each
+        problems = [
+            qpp.wbc_like_problem(np.random.default_rng(100 + k), n_stance) for k in range(3)
+        ]
+        refs = [qpp.reference_solution(p) for p in problems]
+        batch = as_f32(qpp.stack(problems, np.float32))
+        out = {}
+        for factor in ("xla", "pallas-interpret"):
+            s = qpm.Settings(split=split, factor=factor)
+            out[factor] = np.asarray(
+                jax.jit(jax.vmap(lambda p, s=s: qpm.solve(p, settings=s).x))(batch)
+            )
+        for x_p, x_x, ref in zip(out["pallas-interpret"], out["xla"], refs, strict=True):
+            assert np.all(np.isfinite(x_p))
+            assert qpp.relative_error(x_p, ref.x) <= 1e-3  # test_qp.F32_REL_TOL: the issue's
+            assert qpp.relative_error(x_p, x_x) <= 1e-3
+
+
+def as_f32(p):
+    return qpm.QP(*(None if v is None else jnp.asarray(v, jnp.float32) for v in p))
+
+
+def test_bad_uses_are_refused_with_a_sentence():
+    A = spd(np.random.default_rng(6), n=4)
+    with pytest.raises(ValueError, match="float32"):
+        cholinv.inv_chol(jnp.asarray(A, jnp.float16))
+    p = qpp.wbc_like_problem(np.random.default_rng(1), 2)
+    qp32 = as_f32(p)
+    with pytest.raises(ValueError, match="factor must be one of"):
+        qpm.solve(qp32, settings=qpm.Settings(factor="cusolver"))
+    if jax.default_backend() != "gpu":
+        with pytest.raises(ValueError, match="needs a GPU"):
+            qpm.solve(qp32, settings=qpm.Settings(factor="pallas"))
+        with pytest.raises(InvalidConfig, match="qp_pallas .*needs a GPU"):
+            wbc.WBCConfig(qp_pallas=True)
+    with jax.enable_x64(True):
+        qp64 = qpm.QP(*(None if v is None else jnp.asarray(v, jnp.float64) for v in p))
+        with pytest.raises(ValueError, match="float64"):
+            qpm.solve(qp64, settings=qpm.Settings(factor="pallas-interpret"))
