@@ -55,7 +55,7 @@ def main(argv=None):
     interpret = jax.default_backend() != "gpu"
     print(f"device {jax.devices()[0].device_kind}, batch {B}, pallas interpret={interpret}")
     xla = jax.jit(lambda A: qpm._inv_factor(A, "xla"))
-    configs = [(1, 1), (2, 1), (2, 2), (4, 2), (4, 4), (8, 4), (16, 4), (8, 8)]
+    configs = [(1, 1), (1, 2), (2, 1), (2, 2), (2, 4), (4, 2), (4, 4), (8, 4), (8, 8), (16, 4)]
     for label, m, n in (("Newton blocks", 2 * B, 32), ("Schur complement", B, 18)):
         inputs = [jnp.asarray(spd(m, n, s)) for s in (1, 2)]
         A = spd(256, n, 3)

@@ -21,6 +21,7 @@ A is read, after symmetrizing, as `jnp.linalg.cholesky` does.
 from __future__ import annotations
 
 import functools
+import os
 
 import jax
 import jax.numpy as jnp
@@ -28,9 +29,20 @@ import jax.numpy as jnp
 __all__ = ["BLOCK", "NUM_WARPS", "inv_chol"]
 
 BLOCK = 4
-"""Matrices per kernel program (a power of 2); see benchmarks/device/cholinv_bench.py."""
-NUM_WARPS = 2
+"""Matrices per kernel program (a power of 2). One program holds A and W of each of its
+matrices in registers: 2 x 32 x 32 floats per matrix, so with as many warps as matrices
+that is 64 registers a thread for n = 32 (255 is the limit, beyond which it spills).
+`benchmarks/cholinv_bench.py` times the alternatives; the environment variables
+MJX_LANDING_PALLAS_BLOCK and MJX_LANDING_PALLAS_WARPS override both (for benchmarks)."""
+NUM_WARPS = 4
 """Warps per kernel program."""
+
+
+def _config() -> tuple[int, int]:
+    env = os.environ
+    return int(env.get("MJX_LANDING_PALLAS_BLOCK", BLOCK)), int(
+        env.get("MJX_LANDING_PALLAS_WARPS", NUM_WARPS)
+    )
 
 
 def _kernel(a_ref, w_ref):
@@ -128,7 +140,7 @@ def _op(interpret: bool, block: int, num_warps: int):
     return f
 
 
-def inv_chol(A, *, interpret: bool = False, block: int = BLOCK, num_warps: int = NUM_WARPS):
+def inv_chol(A, *, interpret: bool = False, block: int | None = None, num_warps: int | None = None):
     """L^-1 of the Cholesky factor of each SPD matrix in A (..., n, n), float32.
 
     `interpret` runs the kernel through Pallas' interpreter (any backend; slow, for
@@ -136,4 +148,8 @@ def inv_chol(A, *, interpret: bool = False, block: int = BLOCK, num_warps: int =
     """
     if A.dtype != jnp.float32:
         raise ValueError(f"inv_chol computes in float32; got {A.dtype}.")
+    b, w = _config()
+    block, num_warps = block or b, num_warps or w
+    if block < 1 or block & (block - 1):
+        raise ValueError(f"inv_chol: block must be a power of 2, got {block}.")
     return _op(bool(interpret), int(block), int(num_warps))(A)

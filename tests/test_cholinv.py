@@ -128,6 +128,8 @@ def test_bad_uses_are_refused_with_a_sentence():
     A = spd(np.random.default_rng(6), n=4)
     with pytest.raises(ValueError, match="float32"):
         cholinv.inv_chol(jnp.asarray(A, jnp.float16))
+    with pytest.raises(ValueError, match="power of 2"):
+        cholinv.inv_chol(jnp.asarray(A), interpret=True, block=3)
     p = qpp.wbc_like_problem(np.random.default_rng(1), 2)
     qp32 = as_f32(p)
     with pytest.raises(ValueError, match="factor must be one of"):

@@ -9,6 +9,12 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 t0=$(date +%s)
 timeout 150 python3 benchmarks/cholinv_bench.py --batch ${B:-16384} 2>&1 | tee $OUT/cholinv_bench.log
 echo "micro done at $(( $(date +%s) - t0 )) s"
+# The fastest configuration on the Newton blocks (the larger stack) for the loop.
+best=$(awk '/^Newton/{f=1} /^Schur/{f=0} f && /pallas block=/{gsub(/block=|warps=|:/," "); print $2, $3, $4}' $OUT/cholinv_bench.log | sort -k3 -g | head -1)
+if [ -n "$best" ]; then
+  export MJX_LANDING_PALLAS_BLOCK=$(echo $best | cut -d' ' -f1) MJX_LANDING_PALLAS_WARPS=$(echo $best | cut -d' ' -f2)
+  echo "loop with block=$MJX_LANDING_PALLAS_BLOCK warps=$MJX_LANDING_PALLAS_WARPS" | tee -a $OUT/cholinv_bench.log
+fi
 left=$(( ${BUDGET:-560} - ($(date +%s) - t0) ))
 [ $left -gt 150 ] && timeout $left python3 benchmarks/profile_scan.py --batch ${B:-16384} --ticks 200 --no-trace \
   --variant qp_pallas=true --variant qp_iterations=4 --variant qp_pallas=true,qp_correctors=0 2>&1 \
