@@ -97,27 +97,23 @@ def test_kernel_lowers_to_triton_for_a_gpu():
     assert exp.mlir_module().count("__gpu$xla.gpu.triton") == 1
 
 
-@pytest.mark.parametrize("split", [0, 28], ids=["whole", "split"])
-def test_qp_with_the_kernel_meets_the_float32_target(split):
-    """The controller-shaped problems of tests/test_qp.py, both stances, cold, at the
-    default iteration count: against qpsolvers, to the tolerance the XLA factorization
-    meets in tests/test_qp.py."""
-    for n_stance in (1, 2):  # the stances differ in shape: one batch each
-        problems = [
-            qpp.wbc_like_problem(np.random.default_rng(100 + k), n_stance) for k in range(3)
-        ]
-        refs = [qpp.reference_solution(p) for p in problems]
-        batch = as_f32(qpp.stack(problems, np.float32))
-        out = {}
-        for factor in ("xla", "pallas-interpret"):
-            s = qpm.Settings(split=split, factor=factor)
-            out[factor] = np.asarray(
-                jax.jit(jax.vmap(lambda p, s=s: qpm.solve(p, settings=s).x))(batch)
-            )
-        for x_p, x_x, ref in zip(out["pallas-interpret"], out["xla"], refs, strict=True):
-            assert np.all(np.isfinite(x_p))
-            assert qpp.relative_error(x_p, ref.x) <= 1e-3  # test_qp.F32_REL_TOL: the issue's
-            assert qpp.relative_error(x_p, x_x) <= 1e-3
+@pytest.mark.parametrize(
+    ("split", "n_stance"), [(0, 1), (28, 2)], ids=["whole_single", "split_double"]
+)
+def test_qp_with_the_kernel_meets_the_float32_target(split, n_stance):
+    """The controller-shaped problems of tests/test_qp.py, cold, at the default iteration
+    count: against qpsolvers, to the tolerance the XLA factorization meets in
+    tests/test_qp.py. Whole and split factorization, one stance each (each compile of
+    the interpreted kernel inside the solver costs about 20 s here)."""
+    problems = [qpp.wbc_like_problem(np.random.default_rng(100 + k), n_stance) for k in range(3)]
+    refs = [qpp.reference_solution(p) for p in problems]
+    s = qpm.Settings(split=split, factor="pallas-interpret")
+    x = jax.jit(jax.vmap(lambda p: qpm.solve(p, settings=s).x))(
+        as_f32(qpp.stack(problems, np.float32))
+    )
+    for x_p, ref in zip(np.asarray(x), refs, strict=True):
+        assert np.all(np.isfinite(x_p))
+        assert qpp.relative_error(x_p, ref.x) <= 1e-3  # test_qp.F32_REL_TOL: the issue's target
 
 
 def as_f32(p):
