@@ -14,8 +14,8 @@ inverse does, in one launch with one read of A and one write of W.
 
 `inv_chol` is differentiable (a custom JVP: dW = -Phi(W dA W') W, Phi = lower triangle
 with the diagonal halved) and vmappable (a custom vmap rule: a batch axis joins the
-stack of matrices, so a vmapped QP still makes one launch). Only the lower triangle of
-A is read, after symmetrizing, as `jnp.linalg.cholesky` does.
+stack of matrices, so a vmapped QP still makes one launch). A is symmetrized first, as
+`jnp.linalg.cholesky` does.
 """
 
 from __future__ import annotations

@@ -430,8 +430,10 @@ FACTORS = ("xla", "pallas", "pallas-interpret")
 def _inv_factor(M, factor: str):
     """L^-1 of the Cholesky factor L of each SPD matrix in M (..., n, n)."""
     if factor == "xla":
-        L = jnp.linalg.cholesky(M)
-        return jax.vmap(_tri_inv)(L) if M.ndim == 3 else _tri_inv(L)
+        inv = _tri_inv
+        for _ in range(M.ndim - 2):
+            inv = jax.vmap(inv)
+        return inv(jnp.linalg.cholesky(M))
     from mjx_landing import cholinv
 
     return cholinv.inv_chol(M, interpret=factor == "pallas-interpret")

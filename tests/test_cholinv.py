@@ -44,14 +44,14 @@ def pallas(A):
 
 
 def xla(A):
-    return qpm._inv_factor(jnp.asarray(A), "xla") if A.ndim <= 3 else jax.vmap(xla)(A)
+    return qpm._inv_factor(jnp.asarray(A), "xla")
 
 
 @pytest.mark.parametrize("n", [18, 32, 1], ids=["n18_padded", "n32", "n1"])
 def test_kernel_matches_xla_on_stacks(n):
     A = spd(np.random.default_rng(n), 3, 2, n=n)
     W = np.asarray(pallas(A))
-    ref = np.asarray(jax.vmap(xla)(jnp.asarray(A)))
+    ref = np.asarray(xla(A))
     assert W.shape == A.shape
     assert np.abs(W - ref).max() <= WELL_TOL * np.abs(ref).max()
     assert np.all(np.triu(W, 1) == 0)  # lower triangular, exactly
