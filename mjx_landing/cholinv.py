@@ -45,7 +45,10 @@ def _config() -> tuple[int, int]:
     )
 
 
-def _kernel(a_ref, w_ref):
+def _kernel(a_ref, w_ref, *, steps: int):
+    """W = L^-1 for a block of matrices; columns from `steps` on are the identity padding
+    (`_stacked`), where an elimination step changes nothing, so it is skipped: the 18 x 18
+    Schur complements (padded to 32) take 18 steps, not 32."""
     A = a_ref[...].astype(jnp.float32)  # (bb, n, n)
     bb, n, _ = A.shape
     # Pallas' Triton lowering has no slices or transposes: rows and columns are picked
@@ -53,7 +56,7 @@ def _kernel(a_ref, w_ref):
     ri = jax.lax.broadcasted_iota(jnp.int32, (1, n, 1), 1)
     ci = jax.lax.broadcasted_iota(jnp.int32, (1, 1, n), 2)
     W = jnp.broadcast_to((ri == ci).astype(jnp.float32), (bb, n, n))
-    for j in range(n):
+    for j in range(steps):
         e_c = (ci == j).astype(jnp.float32)
         e_r = (ri == j).astype(jnp.float32)
         col = jnp.sum(A * e_c, axis=2, keepdims=True)  # A[:, j]
@@ -67,9 +70,10 @@ def _kernel(a_ref, w_ref):
     w_ref[...] = W.astype(w_ref.dtype)
 
 
-def _launch(A, interpret: bool, block: int, num_warps: int):
-    """W for A of shape (m, n, n), n a power of 2: one pallas_call over m / block
-    programs (the stack padded with identities to a multiple of `block`)."""
+def _launch(A, steps: int, interpret: bool, block: int, num_warps: int):
+    """W for A of shape (m, n, n), n a power of 2, identity from row and column `steps`
+    on: one pallas_call over m / block programs (the stack padded with identities to a
+    multiple of `block`)."""
     from jax.experimental import pallas as pl
 
     m, n, _ = A.shape
@@ -83,7 +87,7 @@ def _launch(A, interpret: bool, block: int, num_warps: int):
         extra["compiler_params"] = plt.CompilerParams(num_warps=num_warps, num_stages=1)
     spec = pl.BlockSpec((block, n, n), lambda i: (i, 0, 0))
     W = pl.pallas_call(
-        _kernel,
+        functools.partial(_kernel, steps=steps),
         out_shape=jax.ShapeDtypeStruct(A.shape, A.dtype),
         grid=(A.shape[0] // block,),
         in_specs=[spec],
@@ -103,7 +107,7 @@ def _stacked(A, interpret: bool, block: int, num_warps: int):
     if N != n:
         eye = jnp.diag((jnp.arange(N) >= n).astype(A.dtype))
         A = jnp.pad(A, [(0, 0)] * len(lead) + [(0, N - n), (0, N - n)]) + eye
-    W = _launch(A.reshape(-1, N, N), interpret, block, num_warps)
+    W = _launch(A.reshape(-1, N, N), n, interpret, block, num_warps)
     return W.reshape(*lead, N, N)[..., :n, :n]
 
 
