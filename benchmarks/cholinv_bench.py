@@ -55,7 +55,11 @@ def main(argv=None):
     interpret = jax.default_backend() != "gpu"
     print(f"device {jax.devices()[0].device_kind}, batch {B}, pallas interpret={interpret}")
     xla = jax.jit(lambda A: qpm._inv_factor(A, "xla"))
-    configs = [(1, 1), (1, 2), (2, 1), (2, 2), (2, 4), (4, 2), (4, 4), (8, 4), (8, 8), (16, 4)]
+    # (kernel, matrices per program, warps); the blocked kernel takes one matrix.
+    stacked = [(1, 1), (1, 2), (2, 1), (2, 2), (2, 4), (4, 2), (4, 4), (8, 4), (8, 8)]
+    configs = [("stacked", bb, nw) for bb, nw in stacked]
+    configs += [("blocked", 1, nw) for nw in (1, 2, 4)]
+    best = {}
     for label, m, n in (("Newton blocks", 2 * B, 32), ("Schur complement", B, 18)):
         inputs = [jnp.asarray(spd(m, n, s)) for s in (1, 2)]
         A = spd(256, n, 3)
@@ -63,17 +67,24 @@ def main(argv=None):
         e_x = backward(xla(jnp.asarray(A)), A.astype(np.float64))
         print(f"\n{label}: {m} matrices of {n} x {n}")
         print(f"  xla: {t_x:.3f} ms, backward error {e_x:.1e}", flush=True)
-        for bb, nw in configs[:1] if interpret else configs:
-            f = jax.jit(lambda A, bb=bb, nw=nw: cholinv.inv_chol(
-                A, interpret=interpret, block=bb, num_warps=nw))  # fmt: skip
+        for kernel, bb, nw in [configs[0], configs[-1]] if interpret else configs:
+            f = jax.jit(lambda A, k=kernel, bb=bb, nw=nw: cholinv.inv_chol(
+                A, interpret=interpret, kernel=k, block=bb, num_warps=nw))  # fmt: skip
+            name = f"pallas {kernel} block={bb} warps={nw}"
             try:
                 t = median_ms(f, inputs)
                 e = backward(f(jnp.asarray(A)), A.astype(np.float64))
             except Exception as ex:  # noqa: BLE001 (a configuration Triton refuses)
-                print(f"  pallas block={bb} warps={nw}: failed: {type(ex).__name__}: {ex}"[:400])
+                print(f"  {name}: failed: {type(ex).__name__}: {ex}"[:400])
                 continue
-            print(f"  pallas block={bb:2d} warps={nw}: {t:.3f} ms ({t_x / t:.2f}x), "
-                  f"backward error {e:.1e}", flush=True)  # fmt: skip
+            print(f"  {name}: {t:.3f} ms ({t_x / t:.2f}x), backward error {e:.1e}", flush=True)
+            if t < best.get(label, (np.inf,))[0]:
+                best[label] = (t, kernel, bb, nw)
+    # The loop takes the configuration fastest on the Newton blocks (the larger stack);
+    # benchmarks/device/call_cholinv.sh reads this line.
+    if "Newton blocks" in best:
+        _, kernel, bb, nw = best["Newton blocks"]
+        print(f"\nbest on the Newton blocks: kernel={kernel} block={bb} warps={nw}")
 
 
 if __name__ == "__main__":

@@ -5,12 +5,15 @@ every iteration. On XLA that is `jnp.linalg.cholesky` followed by `qp._tri_inv`:
 H100 the batched Cholesky alone ran as 13 kernel launches per 60 x 60 factorization
 (46 us each at batch 8192, reports/bench/profile_scan_h100_s6.log), and the recursive
 doubling of `_tri_inv` adds slices, matmuls and concatenations per level. Here one
-Triton kernel (Pallas) does both for a block of matrices held in registers: the
-right-looking Cholesky, with each elimination step applied to the identity alongside,
+Triton kernel (Pallas) does both for matrices held in registers: the right-looking
+Cholesky, with each elimination step applied to the identity alongside,
 so that W comes out directly (column j: d = sqrt(A_jj), l = A[j+1:, j] / d; row j of
 W divided by d; rows i > j of W minus l_i times it; A[j+1:, j+1:] minus l l'). That
 is forward substitution done column by column, the same arithmetic a triangular
-inverse does, in one launch with one read of A and one write of W.
+inverse does, in one launch with one read of A and one write of W. Two kernel bodies
+(`KERNELS`): whole n x n tiles for a block of matrices per program, or one matrix per
+program in 16 x 16 blocks joined by matmuls (a quarter of the elimination's work at
+n = 32; `benchmarks/cholinv_bench.py` times both).
 
 `inv_chol` is differentiable (a custom JVP: dW = -Phi(W dA W') W, Phi = lower triangle
 with the diagonal halved) and vmappable (a custom vmap rule: a batch axis joins the
@@ -26,8 +29,15 @@ import os
 import jax
 import jax.numpy as jnp
 
-__all__ = ["BLOCK", "NUM_WARPS", "inv_chol"]
+__all__ = ["BLOCK", "BLOCKED_TILE", "KERNEL", "KERNELS", "NUM_WARPS", "inv_chol"]
 
+KERNELS = ("stacked", "blocked")
+"""The two kernel bodies: `_stacked_kernel` (several whole matrices per program) and
+`_blocked_kernel` (one matrix per program, in BLOCKED_TILE blocks with matmuls)."""
+KERNEL = "stacked"
+"""The default kernel; MJX_LANDING_PALLAS_KERNEL overrides it (for benchmarks)."""
+BLOCKED_TILE = 16
+"""Block size of the blocked kernel (the smallest a Triton dot takes)."""
 BLOCK = 4
 """Matrices per kernel program (a power of 2). One program holds A and W of each of its
 matrices in registers: 2 x 32 x 32 floats per matrix, so with as many warps as matrices
@@ -38,45 +48,103 @@ NUM_WARPS = 4
 """Warps per kernel program."""
 
 
-def _config() -> tuple[int, int]:
+def _config() -> tuple[str, int, int]:
     env = os.environ
-    return int(env.get("MJX_LANDING_PALLAS_BLOCK", BLOCK)), int(
-        env.get("MJX_LANDING_PALLAS_WARPS", NUM_WARPS)
+    return (
+        env.get("MJX_LANDING_PALLAS_KERNEL", KERNEL),
+        int(env.get("MJX_LANDING_PALLAS_BLOCK", BLOCK)),
+        int(env.get("MJX_LANDING_PALLAS_WARPS", NUM_WARPS)),
     )
 
 
-def _kernel(a_ref, w_ref, *, steps: int):
-    """W = L^-1 for a block of matrices; columns from `steps` on are the identity padding
-    (`_stacked`), where an elimination step changes nothing, so it is skipped: the 18 x 18
-    Schur complements (padded to 32) take 18 steps, not 32."""
-    A = a_ref[...].astype(jnp.float32)  # (bb, n, n)
-    bb, n, _ = A.shape
-    # Pallas' Triton lowering has no slices or transposes: rows and columns are picked
-    # with one-hot masks and reductions, and kept as (bb, n, 1) / (bb, 1, n) tiles.
-    ri = jax.lax.broadcasted_iota(jnp.int32, (1, n, 1), 1)
-    ci = jax.lax.broadcasted_iota(jnp.int32, (1, 1, n), 2)
-    W = jnp.broadcast_to((ri == ci).astype(jnp.float32), (bb, n, n))
+def _eliminate(A, steps: int):
+    """W = L^-1 of each A (..., n, n) whose columns from `steps` on are identity padding
+    (`_stacked`): there an elimination step changes nothing, so it is skipped (the 18 x 18
+    Schur complements, padded to 32, take 18 steps, not 32)."""
+    n = A.shape[-1]
+    # Rows and columns are picked with one-hot masks and reductions and kept as (.., n, 1)
+    # / (.., 1, n) tiles: Pallas' Triton lowering slices no values (only refs), and a
+    # reduction keeps the tile's layout where a transpose would shuffle it.
+    ri = jax.lax.broadcasted_iota(jnp.int32, (n, 1), 0)
+    ci = jax.lax.broadcasted_iota(jnp.int32, (1, n), 1)
+    W = jnp.broadcast_to((ri == ci).astype(jnp.float32), A.shape)
     for j in range(steps):
         e_c = (ci == j).astype(jnp.float32)
         e_r = (ri == j).astype(jnp.float32)
-        col = jnp.sum(A * e_c, axis=2, keepdims=True)  # A[:, j]
-        row = jnp.sum(A * e_r, axis=1, keepdims=True)  # A[j, :], equal: A stays symmetric
-        inv_d = jax.lax.rsqrt(jnp.sum(col * e_r, axis=1, keepdims=True))  # 1 / L_jj
+        col = jnp.sum(A * e_c, axis=-1, keepdims=True)  # A[:, j]
+        row = jnp.sum(A * e_r, axis=-2, keepdims=True)  # A[j, :], equal: A stays symmetric
+        inv_d = jax.lax.rsqrt(jnp.sum(col * e_r, axis=-2, keepdims=True))  # 1 / L_jj
         l_c = jnp.where(ri > j, col * inv_d, 0.0)  # L[i, j] for i > j
         l_r = jnp.where(ci > j, row * inv_d, 0.0)
-        w_j = jnp.sum(W * e_r, axis=1, keepdims=True) * inv_d  # row j of L^-1
+        w_j = jnp.sum(W * e_r, axis=-2, keepdims=True) * inv_d  # row j of L^-1
         W = W * (1.0 - e_r) + e_r * w_j - l_c * w_j
         A = A - l_c * l_r
-    w_ref[...] = W.astype(w_ref.dtype)
+    return W
 
 
-def _launch(A, steps: int, interpret: bool, block: int, num_warps: int):
+def _stacked_kernel(a_ref, w_ref, *, steps: int):
+    """The "stacked" kernel: a block of whole matrices (bb, n, n) per program, eliminated
+    column by column (n steps over n x n tiles: ~11 n^3 flops a matrix, all in registers)."""
+    w_ref[...] = _eliminate(a_ref[...].astype(jnp.float32), steps).astype(w_ref.dtype)
+
+
+def _blocked_kernel(a_ref, w_ref, *, steps: int, h: int):
+    """The "blocked" kernel: one matrix per program in h x h blocks (left-looking block
+    Cholesky): each diagonal block's inverse factor by `_eliminate` on an h x h tile, the
+    blocks below it as L_ij = (A_ij - sum_k L_ik L_jk') W_jj' and then W = L^-1 block by
+    block, W_ij = -W_ii sum_{j<=k<i} L_ik W_kj, with matmuls (Triton dots need h >= 16).
+    For n = 32 and h = 16 the elimination does a quarter of the stacked kernel's work."""
+    n = a_ref.shape[-1]
+    nb = n // h
+    hi = jax.lax.Precision.HIGHEST  # IEEE float32 products, not TF32
+
+    def blk(i, j):
+        return a_ref[0, i * h : (i + 1) * h, j * h : (j + 1) * h].astype(jnp.float32)
+
+    def mul(x, y):
+        return jnp.dot(x, y, precision=hi)
+
+    def mul_t(x, y):  # x y'
+        return jax.lax.dot_general(x, y, (((1,), (1,)), ((), ())), precision=hi)
+
+    L, Wd = {}, {}
+    for j in range(nb):
+        S = blk(j, j)
+        for k in range(j):
+            S = S - mul_t(L[j, k], L[j, k])
+        Wd[j] = _eliminate(S, min(max(steps - j * h, 0), h))
+        for i in range(j + 1, nb):
+            X = blk(i, j)
+            for k in range(j):
+                X = X - mul_t(L[i, k], L[j, k])
+            L[i, j] = mul_t(X, Wd[j])
+    W = {}
+    for i in range(nb):
+        for j in range(nb):
+            if j > i:
+                W[i, j] = jnp.zeros((h, h), jnp.float32)
+            elif j == i:
+                W[i, j] = Wd[i]
+            else:
+                acc = mul(L[i, j], Wd[j])
+                for k in range(j + 1, i):
+                    acc = acc + mul(L[i, k], W[k, j])
+                W[i, j] = -mul(Wd[i], acc)
+            w_ref[0, i * h : (i + 1) * h, j * h : (j + 1) * h] = W[i, j].astype(w_ref.dtype)
+
+
+def _launch(A, steps: int, interpret: bool, kernel: str, block: int, num_warps: int):
     """W for A of shape (m, n, n), n a power of 2, identity from row and column `steps`
     on: one pallas_call over m / block programs (the stack padded with identities to a
-    multiple of `block`)."""
+    multiple of `block`; one matrix per program for the blocked kernel)."""
     from jax.experimental import pallas as pl
 
     m, n, _ = A.shape
+    if kernel == "blocked":
+        h = min(n, BLOCKED_TILE)
+        body, block = functools.partial(_blocked_kernel, steps=steps, h=h), 1
+    else:
+        body = functools.partial(_stacked_kernel, steps=steps)
     pad = (-m) % block
     if pad:
         A = jnp.concatenate([A, jnp.broadcast_to(jnp.eye(n, dtype=A.dtype), (pad, n, n))])
@@ -87,7 +155,7 @@ def _launch(A, steps: int, interpret: bool, block: int, num_warps: int):
         extra["compiler_params"] = plt.CompilerParams(num_warps=num_warps, num_stages=1)
     spec = pl.BlockSpec((block, n, n), lambda i: (i, 0, 0))
     W = pl.pallas_call(
-        functools.partial(_kernel, steps=steps),
+        body,
         out_shape=jax.ShapeDtypeStruct(A.shape, A.dtype),
         grid=(A.shape[0] // block,),
         in_specs=[spec],
@@ -98,7 +166,7 @@ def _launch(A, steps: int, interpret: bool, block: int, num_warps: int):
     return W[:m]
 
 
-def _stacked(A, interpret: bool, block: int, num_warps: int):
+def _stacked(A, interpret: bool, kernel: str, block: int, num_warps: int):
     """W for A of shape (..., n, n): symmetrized, padded to a power-of-2 size with an
     identity block (Triton tiles are powers of 2), flattened to one stack."""
     *lead, n, _ = A.shape
@@ -107,17 +175,17 @@ def _stacked(A, interpret: bool, block: int, num_warps: int):
     if N != n:
         eye = jnp.diag((jnp.arange(N) >= n).astype(A.dtype))
         A = jnp.pad(A, [(0, 0)] * len(lead) + [(0, N - n), (0, N - n)]) + eye
-    W = _launch(A.reshape(-1, N, N), n, interpret, block, num_warps)
+    W = _launch(A.reshape(-1, N, N), n, interpret, kernel, block, num_warps)
     return W.reshape(*lead, N, N)[..., :n, :n]
 
 
 @functools.cache
-def _op(interpret: bool, block: int, num_warps: int):
+def _op(interpret: bool, kernel: str, block: int, num_warps: int):
     """The differentiable, vmappable W(A) for one kernel configuration."""
 
     @jax.custom_batching.custom_vmap
     def primal(A):
-        return _stacked(A, interpret, block, num_warps)
+        return _stacked(A, interpret, kernel, block, num_warps)
 
     @primal.def_vmap
     def _(axis_size, in_batched, A):
@@ -144,16 +212,26 @@ def _op(interpret: bool, block: int, num_warps: int):
     return f
 
 
-def inv_chol(A, *, interpret: bool = False, block: int | None = None, num_warps: int | None = None):
+def inv_chol(
+    A,
+    *,
+    interpret: bool = False,
+    kernel: str | None = None,
+    block: int | None = None,
+    num_warps: int | None = None,
+):
     """L^-1 of the Cholesky factor of each SPD matrix in A (..., n, n), float32.
 
     `interpret` runs the kernel through Pallas' interpreter (any backend; slow, for
-    tests on the CPU); otherwise it needs a GPU.
+    tests on the CPU); otherwise it needs a GPU. `kernel` is one of `KERNELS` (`block`,
+    matrices per program, applies to the stacked one).
     """
     if A.dtype != jnp.float32:
         raise ValueError(f"inv_chol computes in float32; got {A.dtype}.")
-    b, w = _config()
-    block, num_warps = block or b, num_warps or w
+    k, b, w = _config()
+    kernel, block, num_warps = kernel or k, block or b, num_warps or w
+    if kernel not in KERNELS:
+        raise ValueError(f"inv_chol: kernel must be one of {KERNELS}, got {kernel!r}.")
     if block < 1 or block & (block - 1):
         raise ValueError(f"inv_chol: block must be a power of 2, got {block}.")
-    return _op(bool(interpret), int(block), int(num_warps))(A)
+    return _op(bool(interpret), kernel, int(block), int(num_warps))(A)

@@ -39,25 +39,27 @@ def spd(rng, *lead, n=18, spread=False):
     return A.astype(np.float32)
 
 
-def pallas(A):
-    return cholinv.inv_chol(jnp.asarray(A), interpret=True)
+def pallas(A, kernel=None):
+    return cholinv.inv_chol(jnp.asarray(A), interpret=True, kernel=kernel)
 
 
 def xla(A):
     return qpm._inv_factor(jnp.asarray(A), "xla")
 
 
-@pytest.mark.parametrize("n", [18, 32, 1], ids=["n18_padded", "n32", "n1"])
-def test_kernel_matches_xla_on_stacks(n):
+@pytest.mark.parametrize("kernel", cholinv.KERNELS)
+@pytest.mark.parametrize("n", [18, 32, 1, 60], ids=["n18_padded", "n32", "n1", "n60_padded"])
+def test_kernel_matches_xla_on_stacks(n, kernel):
     A = spd(np.random.default_rng(n), 3, 2, n=n)
-    W = np.asarray(pallas(A))
+    W = np.asarray(pallas(A, kernel))
     ref = np.asarray(xla(A))
     assert W.shape == A.shape
     assert np.abs(W - ref).max() <= WELL_TOL * np.abs(ref).max()
     assert np.all(np.triu(W, 1) == 0)  # lower triangular, exactly
 
 
-def test_kernel_is_backward_stable_like_xla_at_the_qps_conditioning():
+@pytest.mark.parametrize("kernel", cholinv.KERNELS)
+def test_kernel_is_backward_stable_like_xla_at_the_qps_conditioning(kernel):
     A = spd(np.random.default_rng(3), 256, n=32, spread=True)
     A64 = A.astype(np.float64)
 
@@ -65,7 +67,7 @@ def test_kernel_is_backward_stable_like_xla_at_the_qps_conditioning():
         W = np.asarray(W, np.float64)
         return np.abs(W @ A64 @ np.swapaxes(W, -1, -2) - np.eye(32)).max()
 
-    assert backward(pallas(A)) <= BACKWARD_RATIO * backward(xla(A))
+    assert backward(pallas(A, kernel)) <= BACKWARD_RATIO * backward(xla(A))
 
 
 def test_vmap_makes_one_launch_and_equals_the_stack():
@@ -85,11 +87,12 @@ def test_gradient_matches_xlas():
     assert np.abs(g_p - g_x).max() <= WELL_TOL * np.abs(g_x).max() * 10  # 10: the chain
 
 
-def test_kernel_lowers_to_triton_for_a_gpu():
+@pytest.mark.parametrize("kernel", cholinv.KERNELS)
+def test_kernel_lowers_to_triton_for_a_gpu(kernel):
     """Export for CUDA: runs Pallas' Triton lowering on this machine, no GPU needed."""
     from jax import export
 
-    f = jax.jit(lambda a: cholinv.inv_chol(a))
+    f = jax.jit(lambda a: cholinv.inv_chol(a, kernel=kernel))
     check = export.DisabledSafetyCheck.custom_call("__gpu$xla.gpu.triton")
     exp = export.export(f, platforms=["cuda"], disabled_checks=[check])(
         jax.ShapeDtypeStruct((2, 8, 28, 28), jnp.float32)
@@ -98,13 +101,16 @@ def test_kernel_lowers_to_triton_for_a_gpu():
 
 
 @pytest.mark.parametrize(
-    ("split", "n_stance"), [(0, 1), (28, 2)], ids=["whole_single", "split_double"]
+    ("split", "n_stance", "kernel"),
+    [(0, 1, "stacked"), (28, 2, "blocked")],
+    ids=["whole_single_stacked", "split_double_blocked"],
 )
-def test_qp_with_the_kernel_meets_the_float32_target(split, n_stance):
+def test_qp_with_the_kernel_meets_the_float32_target(split, n_stance, kernel, monkeypatch):
     """The controller-shaped problems of tests/test_qp.py, cold, at the default iteration
     count: against qpsolvers, to the tolerance the XLA factorization meets in
-    tests/test_qp.py. Whole and split factorization, one stance each (each compile of
-    the interpreted kernel inside the solver costs about 20 s here)."""
+    tests/test_qp.py. Whole and split factorization, one stance and one kernel each
+    (each compile of the interpreted kernel inside the solver costs about 20 s here)."""
+    monkeypatch.setenv("MJX_LANDING_PALLAS_KERNEL", kernel)
     problems = [qpp.wbc_like_problem(np.random.default_rng(100 + k), n_stance) for k in range(3)]
     refs = [qpp.reference_solution(p) for p in problems]
     s = qpm.Settings(split=split, factor="pallas-interpret")
@@ -124,6 +130,8 @@ def test_bad_uses_are_refused_with_a_sentence():
     A = spd(np.random.default_rng(6), n=4)
     with pytest.raises(ValueError, match="float32"):
         cholinv.inv_chol(jnp.asarray(A, jnp.float16))
+    with pytest.raises(ValueError, match="kernel must be one of"):
+        cholinv.inv_chol(jnp.asarray(A), interpret=True, kernel="magma")
     with pytest.raises(ValueError, match="power of 2"):
         cholinv.inv_chol(jnp.asarray(A), interpret=True, block=3)
     p = qpp.wbc_like_problem(np.random.default_rng(1), 2)

@@ -8,13 +8,19 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
 export PYTHONPATH=/tmp/keep/site:$PWD PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee $OUT/device.txt
 t0=$(date +%s)
-timeout 150 python3 benchmarks/cholinv_bench.py --batch ${B:-16384} 2>&1 | tee $OUT/cholinv_bench.log
+timeout 170 python3 benchmarks/cholinv_bench.py --batch ${B:-16384} 2>&1 | tee $OUT/cholinv_bench.log
 echo "micro done at $(( $(date +%s) - t0 )) s"
 # The fastest configuration on the Newton blocks (the larger stack) for the loop.
-best=$(awk '/^Newton/{f=1} /^Schur/{f=0} f && /pallas block=/{gsub(/block=|warps=|:/," "); print $2, $3, $4}' $OUT/cholinv_bench.log | sort -k3 -g | head -1)
+best=$(grep "^best on the Newton blocks:" $OUT/cholinv_bench.log | sed 's/.*: //')
 if [ -n "$best" ]; then
-  export MJX_LANDING_PALLAS_BLOCK=$(echo $best | cut -d' ' -f1) MJX_LANDING_PALLAS_WARPS=$(echo $best | cut -d' ' -f2)
-  echo "loop with block=$MJX_LANDING_PALLAS_BLOCK warps=$MJX_LANDING_PALLAS_WARPS" | tee -a $OUT/cholinv_bench.log
+  for kv in $best; do
+    case $kv in
+      kernel=*) export MJX_LANDING_PALLAS_KERNEL=${kv#kernel=} ;;
+      block=*) export MJX_LANDING_PALLAS_BLOCK=${kv#block=} ;;
+      warps=*) export MJX_LANDING_PALLAS_WARPS=${kv#warps=} ;;
+    esac
+  done
+  echo "loop with $best" | tee -a $OUT/cholinv_bench.log
 fi
 left=$(( ${BUDGET:-560} - ($(date +%s) - t0) ))
 [ $left -gt 150 ] && timeout $left python3 benchmarks/profile_scan.py --batch ${B:-16384} --ticks 200 --no-trace \
