@@ -55,10 +55,12 @@ def main(argv=None):
     interpret = jax.default_backend() != "gpu"
     print(f"device {jax.devices()[0].device_kind}, batch {B}, pallas interpret={interpret}")
     xla = jax.jit(lambda A: qpm._inv_factor(A, "xla"))
-    # (kernel, matrices per program, warps); the blocked kernel takes one matrix.
-    stacked = [(1, 1), (1, 2), (2, 1), (2, 2), (2, 4), (4, 2), (4, 4), (8, 4), (8, 8)]
-    configs = [("stacked", bb, nw) for bb, nw in stacked]
-    configs += [("blocked", 1, nw) for nw in (1, 2, 4)]
+    # (kernel, matrices per program, warps); the blocked kernel takes one matrix. The
+    # defaults first: on an H100 the stacked configurations took about 20 s each to
+    # compile and time, so a call with a time limit may not reach the last ones.
+    stacked = [(1, 1), (1, 2), (2, 1), (2, 2), (4, 4)]
+    configs = [("blocked", 1, nw) for nw in (1, 2)]
+    configs += [("stacked", bb, nw) for bb, nw in stacked]
     best = {}
     for label, m, n in (("Newton blocks", 2 * B, 32), ("Schur complement", B, 18)):
         inputs = [jnp.asarray(spd(m, n, s)) for s in (1, 2)]
@@ -67,7 +69,7 @@ def main(argv=None):
         e_x = backward(xla(jnp.asarray(A)), A.astype(np.float64))
         print(f"\n{label}: {m} matrices of {n} x {n}")
         print(f"  xla: {t_x:.3f} ms, backward error {e_x:.1e}", flush=True)
-        for kernel, bb, nw in [configs[0], configs[-1]] if interpret else configs:
+        for kernel, bb, nw in [configs[0], configs[2]] if interpret else configs:
             f = jax.jit(lambda A, k=kernel, bb=bb, nw=nw: cholinv.inv_chol(
                 A, interpret=interpret, kernel=k, block=bb, num_warps=nw))  # fmt: skip
             name = f"pallas {kernel} block={bb} warps={nw}"

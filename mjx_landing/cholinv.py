@@ -34,18 +34,22 @@ __all__ = ["BLOCK", "BLOCKED_TILE", "KERNEL", "KERNELS", "NUM_WARPS", "inv_chol"
 KERNELS = ("stacked", "blocked")
 """The two kernel bodies: `_stacked_kernel` (several whole matrices per program) and
 `_blocked_kernel` (one matrix per program, in BLOCKED_TILE blocks with matmuls)."""
-KERNEL = "stacked"
-"""The default kernel; MJX_LANDING_PALLAS_KERNEL overrides it (for benchmarks)."""
+KERNEL = "blocked"
+"""The default kernel. On an H100 at batch 16384 (reports/bench/pallas_h100_s12), with one
+warp a program: 0.75 ms for the 32768 Newton blocks of 32 x 32 (XLA 1.69 ms, the stacked
+kernel 1.23 ms), 0.51 ms for the 16384 Schur complements (XLA 0.77, stacked 0.56); the
+loop 1.09x faster than with XLA (stacked: 1.04x)."""
 BLOCKED_TILE = 16
 """Block size of the blocked kernel (the smallest a Triton dot takes)."""
-BLOCK = 4
-"""Matrices per kernel program (a power of 2). One program holds A and W of each of its
-matrices in registers: 2 x 32 x 32 floats per matrix, so with as many warps as matrices
-that is 64 registers a thread for n = 32 (255 is the limit, beyond which it spills).
-`benchmarks/cholinv_bench.py` times the alternatives; the environment variables
-MJX_LANDING_PALLAS_BLOCK and MJX_LANDING_PALLAS_WARPS override both (for benchmarks)."""
-NUM_WARPS = 4
-"""Warps per kernel program."""
+BLOCK = 1
+"""Matrices per program of the stacked kernel (a power of 2; the blocked one takes one).
+One program holds A and W of each of its matrices in registers, 2 x 32 x 32 floats per
+matrix. On the H100 more matrices per program were slower: 1.17 ms for the Newton blocks
+with 1 (1 warp), 2.31 ms with 4 (4 warps)."""
+NUM_WARPS = 1
+"""Warps per kernel program: the fastest for both kernels on the H100 (blocked: 0.75 ms
+with 1, 1.17 with 2, 1.39 with 4). `benchmarks/cholinv_bench.py` times the alternatives;
+MJX_LANDING_PALLAS_KERNEL, _BLOCK and _WARPS override the defaults (for benchmarks)."""
 
 
 def _config() -> tuple[str, int, int]:

@@ -227,8 +227,9 @@ class Settings(NamedTuple):
     factor: str = "xla"
     """How the inverse Cholesky factors are computed: "xla" (`jnp.linalg.cholesky`, then
     `_tri_inv`), "pallas" (one Triton kernel per factorization, `cholinv.inv_chol`;
-    float32 on a GPU) or "pallas-interpret" (that kernel through Pallas' interpreter: any
-    backend, slow; for tests). The same arithmetic up to rounding."""
+    float32 on a GPU), "pallas-interpret" (that kernel through Pallas' interpreter: any
+    backend, slow; for tests) or "auto" (`resolve_factor`: "pallas" for float32 on a GPU,
+    else "xla"; what the controller uses). The same arithmetic up to rounding."""
     unrolled_gradient: bool = False
     """Differentiate the fixed-iteration map itself: no `stop_gradient` on the step
     lengths, the centring parameter, the mu floor and rho. The default (False) gives the
@@ -423,8 +424,18 @@ def _regularized(M, rel, absolute):
     return M + jnp.diag(rel * jnp.abs(jnp.diagonal(M)) + absolute)
 
 
-FACTORS = ("xla", "pallas", "pallas-interpret")
+FACTORS = ("xla", "pallas", "pallas-interpret", "auto")
 """The values of Settings.factor."""
+
+
+def resolve_factor(factor: str, dtype) -> str:
+    """Settings.factor "auto": the Pallas kernel for a float32 problem on a GPU (on an
+    H100 2.3x faster than XLA's Cholesky and inverse on the controller's Newton blocks,
+    and exact in float32 where XLA's matmuls round to TF32), XLA otherwise."""
+    if factor != "auto":
+        return factor
+    f32 = jnp.dtype(dtype) == jnp.float32
+    return "pallas" if f32 and jax.default_backend() == "gpu" else "xla"
 
 
 def _inv_factor(M, factor: str):
@@ -724,6 +735,7 @@ def _solve_impl(qp, iterations, warm_start, settings, trace):
     f64 = jnp.finfo(dtype).bits == 64
     if settings.factor not in FACTORS:
         raise ValueError(f"Settings.factor must be one of {FACTORS}, got {settings.factor!r}")
+    settings = settings._replace(factor=resolve_factor(settings.factor, dtype))
     if settings.factor != "xla":
         if f64:
             raise ValueError(

@@ -120,7 +120,9 @@ __all__ = [
 #: unset (its [controller] and [physics] tables hold only what differs from them); part of
 #: the fingerprint, so a folder of another version is never resumed. 2: the fast defaults
 #: (QP 4 iterations with the split factorization, solver caps 4/4; 1 had 5 unsplit, 8/8).
-ENGINE_VERSION = 2
+#: 3: the QP's factorizations by the Pallas kernel on a GPU (WBCConfig.qp_factor "auto";
+#: a CPU computes as in 2).
+ENGINE_VERSION = 3
 #: Repository root (holds ``terrains/`` and ``sweeps/``).
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent
 TERRAINS_DIR = PACKAGE_ROOT / "terrains"
@@ -642,8 +644,9 @@ def physics_params(fields: Mapping[str, Any] | None = None, source: str = "<cli>
 
 
 def parse_fields(text: str) -> dict[str, Any]:
-    """'qp_iterations=4,qp_split=true' -> {'qp_iterations': 4, 'qp_split': True}: the
-    command-line form of a table of scalars (ints, floats, booleans)."""
+    """'qp_iterations=4,qp_split=true,qp_factor=xla' -> {'qp_iterations': 4, 'qp_split':
+    True, 'qp_factor': 'xla'}: the command-line form of a table of scalars (ints, floats,
+    booleans, and words such as xla for the fields that name a choice)."""
     out: dict[str, Any] = {}
     for item in filter(None, (s.strip() for s in text.split(","))):
         key, eq, val = item.partition("=")
@@ -658,8 +661,11 @@ def parse_fields(text: str) -> dict[str, Any]:
         try:
             num = float(val)
         except ValueError:
+            if re.fullmatch(r"[A-Za-z][A-Za-z0-9_-]*", val.strip()):
+                out[key.strip()] = val.strip()  # a word; the field's check says if it fits
+                continue
             raise InvalidConfig(
-                f"{item!r}: the value must be a number, true or false, got {val.strip()!r}."
+                f"{item!r}: the value must be a number, true, false or a word, got {val.strip()!r}."
             ) from None
         out[key.strip()] = (
             int(num) if num.is_integer() and "." not in val and "e" not in low else num

@@ -78,11 +78,14 @@ class WBCConfig:
     # 2 nu = 44 inequality rows in the QP they roughly halve the solver's speed (Schur
     # complement of 62 instead of 18 rows), so they are off by default.
     torque_limits_in_qp: bool = False
-    # The QP's inverse Cholesky factors in one Pallas (Triton) kernel per factorization
-    # instead of XLA's Cholesky and triangular inverse (qp.Settings.factor, cholinv.py):
-    # fewer kernel launches per tick on a GPU, the same arithmetic up to rounding.
-    # GPU only; off until it is measured in the loop.
-    qp_pallas: bool = False
+    # How the QP's inverse Cholesky factors are computed (qp.Settings.factor): "auto" is
+    # one Pallas (Triton) kernel per factorization on a GPU (cholinv.py; the loop ran
+    # 1.09x faster on an H100 at batch 16384 and the controller's share fell from 53 to
+    # 49 %, reports/bench/pallas_h100_s12) and XLA's Cholesky and triangular inverse on
+    # a CPU; "xla" and "pallas" force one ("pallas" needs a GPU); "pallas-interpret"
+    # runs the kernel through Pallas' interpreter on any backend (slow; for checks).
+    # The default since engine version 3.
+    qp_factor: str = "auto"
     # Exact derivative of the unrolled QP (qp.Settings.unrolled_gradient) for gradient
     # tuning; the simulated values are the same either way.
     qp_unrolled_gradient: bool = False
@@ -99,13 +102,20 @@ class WBCConfig:
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
-            if name in ("torque_limits_in_qp", "qp_unrolled_gradient", "qp_split", "qp_pallas"):
+            if name in ("torque_limits_in_qp", "qp_unrolled_gradient", "qp_split"):
                 if not isinstance(value, bool):
                     raise InvalidConfig(f"WBCConfig.{name} must be True or False, got {value!r}.")
-                if name == "qp_pallas" and value and jax.default_backend() != "gpu":
+            elif name == "qp_factor":
+                if value not in qp_lib.FACTORS:
                     raise InvalidConfig(
-                        "WBCConfig.qp_pallas runs a Triton kernel and needs a GPU; JAX's "
-                        f"backend here is {jax.default_backend()!r}: leave qp_pallas out."
+                        f"WBCConfig.qp_factor must be one of {', '.join(qp_lib.FACTORS)}, "
+                        f"got {value!r}."
+                    )
+                if value == "pallas" and jax.default_backend() != "gpu":
+                    raise InvalidConfig(
+                        "WBCConfig.qp_factor='pallas' runs a Triton kernel and needs a GPU; "
+                        f"JAX's backend here is {jax.default_backend()!r}: leave qp_factor "
+                        "out (auto) or set it to xla."
                     )
             elif name in ("qp_iterations", "qp_correctors", "qp_unroll"):
                 low = 1 if name == "qp_unroll" else 0
@@ -113,7 +123,12 @@ class WBCConfig:
                     raise InvalidConfig(
                         f"WBCConfig.{name} must be an integer >= {low}, got {value!r}."
                     )
-            elif not (float(value) >= 0.0) or value != value or value == float("inf"):
+            elif (
+                isinstance(value, bool | str)
+                or not (float(value) >= 0.0)
+                or value != value
+                or value == float("inf")
+            ):
                 raise InvalidConfig(
                     f"WBCConfig.{name} must be a finite number >= 0, got {value!r}."
                 )
@@ -300,7 +315,7 @@ def _qp_settings(cfg: WBCConfig, nv: int) -> qp_lib.Settings:
         unroll=cfg.qp_unroll,
         unrolled_gradient=cfg.qp_unrolled_gradient,
         split=nv if cfg.qp_split else 0,
-        factor="pallas" if cfg.qp_pallas else "xla",
+        factor=cfg.qp_factor,
     )
 
 

@@ -141,9 +141,29 @@ def test_bad_uses_are_refused_with_a_sentence():
     if jax.default_backend() != "gpu":
         with pytest.raises(ValueError, match="needs a GPU"):
             qpm.solve(qp32, settings=qpm.Settings(factor="pallas"))
-        with pytest.raises(InvalidConfig, match="qp_pallas .*needs a GPU"):
-            wbc.WBCConfig(qp_pallas=True)
+        with pytest.raises(InvalidConfig, match="qp_factor='pallas' runs a Triton .*needs a GPU"):
+            wbc.WBCConfig(qp_factor="pallas")
+    with pytest.raises(InvalidConfig, match="qp_factor must be one of"):
+        wbc.WBCConfig(qp_factor="cusolver")
     with jax.enable_x64(True):
         qp64 = qpm.QP(*(None if v is None else jnp.asarray(v, jnp.float64) for v in p))
         with pytest.raises(ValueError, match="float64"):
             qpm.solve(qp64, settings=qpm.Settings(factor="pallas-interpret"))
+
+
+def test_auto_is_the_kernel_for_float32_on_a_gpu_and_xla_otherwise():
+    """The controller's default (WBCConfig.qp_factor "auto"), resolved per problem."""
+    gpu = jax.default_backend() == "gpu"
+    assert qpm.resolve_factor("auto", jnp.float32) == ("pallas" if gpu else "xla")
+    assert qpm.resolve_factor("auto", jnp.float64) == "xla"  # the kernel is float32 only
+    for f in ("xla", "pallas", "pallas-interpret"):
+        assert qpm.resolve_factor(f, jnp.float32) == f
+    assert wbc.WBCConfig().qp_factor == "auto"
+    assert "qp_factor" not in wbc.WBCConfig().changed()
+    assert wbc._qp_settings(wbc.WBCConfig(), 28).factor == "auto"
+    # On this backend auto solves exactly as its resolution does, bit for bit.
+    p = as_f32(qpp.wbc_like_problem(np.random.default_rng(2), 2))
+    x_auto = qpm.solve(p, settings=qpm.Settings(split=28, factor="auto")).x
+    resolved = qpm.resolve_factor("auto", jnp.float32)
+    x_res = qpm.solve(p, settings=qpm.Settings(split=28, factor=resolved)).x
+    np.testing.assert_array_equal(np.asarray(x_auto), np.asarray(x_res))

@@ -511,15 +511,20 @@ def test_physics_table_is_recorded_and_builds_the_model_with_its_solver_caps():
 
 
 def test_parse_fields():
-    assert sweep.parse_fields("qp_iterations=4, qp_split=true,w_com=2.5,w_foot=1e2") == {
+    got = sweep.parse_fields("qp_iterations=4, qp_split=true,w_com=2.5,w_foot=1e2,qp_factor=xla")
+    assert got == {
         "qp_iterations": 4,
         "qp_split": True,
         "w_com": 2.5,
         "w_foot": 100.0,
+        "qp_factor": "xla",
     }
-    for bad, words in (("qp_iterations", "name=value"), ("w_com=fast", "number, true or false")):
+    for bad, words in (("qp_iterations", "name=value"), ("w_com=2 cm", "number, true, false")):
         with pytest.raises(InvalidConfig, match=words):
             sweep.parse_fields(bad)
+    # A word where a number belongs is the controller's to refuse, with a sentence.
+    with pytest.raises(InvalidConfig, match="w_com must be a finite number"):
+        sweep.controller_config(sweep.parse_fields("w_com=fast"))
 
 
 def test_missing_required_field():
