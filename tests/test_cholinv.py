@@ -78,10 +78,12 @@ def test_vmap_makes_one_launch_and_equals_the_stack():
 
 
 def test_gradient_matches_xlas():
-    A = jnp.asarray(spd(np.random.default_rng(5), n=18))
+    """Per rollout, as gradient tuning takes it: vmap of grad (the custom JVP's primal
+    goes through the custom vmap rule)."""
+    A = jnp.asarray(spd(np.random.default_rng(5), 3, n=18))
 
     def loss(f):
-        return jax.grad(lambda a: jnp.sum(jnp.sin(3.0 * f(a))))(A)
+        return jax.vmap(jax.grad(lambda a: jnp.sum(jnp.sin(3.0 * f(a)))))(A)
 
     g_p, g_x = np.asarray(loss(pallas)), np.asarray(loss(xla))
     assert np.abs(g_p - g_x).max() <= WELL_TOL * np.abs(g_x).max() * 10  # 10: the chain
