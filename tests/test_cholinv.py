@@ -47,8 +47,13 @@ def xla(A):
     return qpm._inv_factor(jnp.asarray(A), "xla")
 
 
-@pytest.mark.parametrize("kernel", cholinv.KERNELS)
-@pytest.mark.parametrize("n", [18, 32, 1, 60], ids=["n18_padded", "n32", "n1", "n60_padded"])
+@pytest.mark.parametrize(
+    ("n", "kernel"),
+    # The blocked kernel (the default) at every shape it treats differently (60: 4 x 4
+    # blocks of 16, the whole QP's matrix); the stacked one (for benchmarks) padded.
+    [(18, "blocked"), (32, "blocked"), (1, "blocked"), (60, "blocked"), (18, "stacked")],
+    ids=lambda v: f"n{v}" if isinstance(v, int) else v,
+)  # fmt: skip
 def test_kernel_matches_xla_on_stacks(n, kernel):
     A = spd(np.random.default_rng(n), 3, 2, n=n)
     W = np.asarray(pallas(A, kernel))
@@ -58,7 +63,7 @@ def test_kernel_matches_xla_on_stacks(n, kernel):
     assert np.all(np.triu(W, 1) == 0)  # lower triangular, exactly
 
 
-@pytest.mark.parametrize("kernel", cholinv.KERNELS)
+@pytest.mark.parametrize("kernel", ["blocked"])
 def test_kernel_is_backward_stable_like_xla_at_the_qps_conditioning(kernel):
     A = spd(np.random.default_rng(3), 256, n=32, spread=True)
     A64 = A.astype(np.float64)
@@ -104,14 +109,15 @@ def test_kernel_lowers_to_triton_for_a_gpu(kernel):
 
 @pytest.mark.parametrize(
     ("split", "n_stance", "kernel"),
-    [(0, 1, "stacked"), (28, 2, "blocked")],
-    ids=["whole_single_stacked", "split_double_blocked"],
+    [(0, 1, "blocked"), (28, 2, "blocked")],
+    ids=["whole_single", "split_double"],
 )
 def test_qp_with_the_kernel_meets_the_float32_target(split, n_stance, kernel, monkeypatch):
     """The controller-shaped problems of tests/test_qp.py, cold, at the default iteration
     count: against qpsolvers, to the tolerance the XLA factorization meets in
-    tests/test_qp.py. Whole and split factorization, one stance and one kernel each
-    (each compile of the interpreted kernel inside the solver costs about 20 s here)."""
+    tests/test_qp.py. Whole and split factorization, one stance each, with the default
+    kernel (each compile of the interpreted kernel inside the solver costs about 20 s
+    here)."""
     monkeypatch.setenv("MJX_LANDING_PALLAS_KERNEL", kernel)
     problems = [qpp.wbc_like_problem(np.random.default_rng(100 + k), n_stance) for k in range(3)]
     refs = [qpp.reference_solution(p) for p in problems]
@@ -163,9 +169,13 @@ def test_auto_is_the_kernel_for_float32_on_a_gpu_and_xla_otherwise():
     assert wbc.WBCConfig().qp_factor == "auto"
     assert "qp_factor" not in wbc.WBCConfig().changed()
     assert wbc._qp_settings(wbc.WBCConfig(), 28).factor == "auto"
-    # On this backend auto solves exactly as its resolution does, bit for bit.
+    # On this backend auto computes what its resolution computes: the same program.
     p = as_f32(qpp.wbc_like_problem(np.random.default_rng(2), 2))
-    x_auto = qpm.solve(p, settings=qpm.Settings(split=28, factor="auto")).x
+
+    def program(factor):
+        s = qpm.Settings(split=28, factor=factor)
+        return str(jax.make_jaxpr(lambda p: qpm.solve(p, iterations=2, settings=s).x)(p))
+
     resolved = qpm.resolve_factor("auto", jnp.float32)
-    x_res = qpm.solve(p, settings=qpm.Settings(split=28, factor=resolved)).x
-    np.testing.assert_array_equal(np.asarray(x_auto), np.asarray(x_res))
+    assert program("auto") == program(resolved)
+    assert (program("auto") == program("pallas-interpret")) == (resolved == "pallas")
