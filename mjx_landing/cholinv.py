@@ -63,7 +63,7 @@ def _config() -> tuple[str, int, int]:
 
 def _eliminate(A, steps: int):
     """W = L^-1 of each A (..., n, n) whose columns from `steps` on are identity padding
-    (`_stacked`): there an elimination step changes nothing, so it is skipped (the 18 x 18
+    (`_padded_stack`): there an elimination step changes nothing, so it is skipped (the 18 x 18
     Schur complements, padded to 32, take 18 steps, not 32)."""
     n = A.shape[-1]
     # Rows and columns are picked with one-hot masks and reductions and kept as (.., n, 1)
@@ -126,15 +126,15 @@ def _blocked_kernel(a_ref, w_ref, *, steps: int, h: int):
     for i in range(nb):
         for j in range(nb):
             if j > i:
-                W[i, j] = jnp.zeros((h, h), jnp.float32)
+                out = jnp.zeros((h, h), jnp.float32)
             elif j == i:
-                W[i, j] = Wd[i]
+                out = W[i, j] = Wd[i]
             else:
                 acc = mul(L[i, j], Wd[j])
                 for k in range(j + 1, i):
                     acc = acc + mul(L[i, k], W[k, j])
-                W[i, j] = -mul(Wd[i], acc)
-            w_ref[0, i * h : (i + 1) * h, j * h : (j + 1) * h] = W[i, j].astype(w_ref.dtype)
+                out = W[i, j] = -mul(Wd[i], acc)
+            w_ref[0, i * h : (i + 1) * h, j * h : (j + 1) * h] = out.astype(w_ref.dtype)
 
 
 def _launch(A, steps: int, interpret: bool, kernel: str, block: int, num_warps: int):
@@ -170,7 +170,7 @@ def _launch(A, steps: int, interpret: bool, kernel: str, block: int, num_warps: 
     return W[:m]
 
 
-def _stacked(A, interpret: bool, kernel: str, block: int, num_warps: int):
+def _padded_stack(A, interpret: bool, kernel: str, block: int, num_warps: int):
     """W for A of shape (..., n, n): symmetrized, padded to a power-of-2 size with an
     identity block (Triton tiles are powers of 2), flattened to one stack."""
     *lead, n, _ = A.shape
@@ -189,7 +189,7 @@ def _op(interpret: bool, kernel: str, block: int, num_warps: int):
 
     @jax.custom_batching.custom_vmap
     def primal(A):
-        return _stacked(A, interpret, kernel, block, num_warps)
+        return _padded_stack(A, interpret, kernel, block, num_warps)
 
     @primal.def_vmap
     def _(axis_size, in_batched, A):

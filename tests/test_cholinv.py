@@ -63,8 +63,7 @@ def test_kernel_matches_xla_on_stacks(n, kernel):
     assert np.all(np.triu(W, 1) == 0)  # lower triangular, exactly
 
 
-@pytest.mark.parametrize("kernel", ["blocked"])
-def test_kernel_is_backward_stable_like_xla_at_the_qps_conditioning(kernel):
+def test_kernel_is_backward_stable_like_xla_at_the_qps_conditioning():
     A = spd(np.random.default_rng(3), 256, n=32, spread=True)
     A64 = A.astype(np.float64)
 
@@ -72,7 +71,7 @@ def test_kernel_is_backward_stable_like_xla_at_the_qps_conditioning(kernel):
         W = np.asarray(W, np.float64)
         return np.abs(W @ A64 @ np.swapaxes(W, -1, -2) - np.eye(32)).max()
 
-    assert backward(pallas(A, kernel)) <= BACKWARD_RATIO * backward(xla(A))
+    assert backward(pallas(A)) <= BACKWARD_RATIO * backward(xla(A))
 
 
 def test_vmap_makes_one_launch_and_equals_the_stack():
@@ -108,17 +107,14 @@ def test_kernel_lowers_to_triton_for_a_gpu(kernel):
 
 
 @pytest.mark.parametrize(
-    ("split", "n_stance", "kernel"),
-    [(0, 1, "blocked"), (28, 2, "blocked")],
-    ids=["whole_single", "split_double"],
+    ("split", "n_stance"), [(0, 1), (28, 2)], ids=["whole_single", "split_double"]
 )
-def test_qp_with_the_kernel_meets_the_float32_target(split, n_stance, kernel, monkeypatch):
+def test_qp_with_the_kernel_meets_the_float32_target(split, n_stance):
     """The controller-shaped problems of tests/test_qp.py, cold, at the default iteration
     count: against qpsolvers, to the tolerance the XLA factorization meets in
     tests/test_qp.py. Whole and split factorization, one stance each, with the default
     kernel (each compile of the interpreted kernel inside the solver costs about 20 s
     here)."""
-    monkeypatch.setenv("MJX_LANDING_PALLAS_KERNEL", kernel)
     problems = [qpp.wbc_like_problem(np.random.default_rng(100 + k), n_stance) for k in range(3)]
     refs = [qpp.reference_solution(p) for p in problems]
     s = qpm.Settings(split=split, factor="pallas-interpret")
@@ -130,8 +126,12 @@ def test_qp_with_the_kernel_meets_the_float32_target(split, n_stance, kernel, mo
         assert qpp.relative_error(x_p, ref.x) <= 1e-3  # test_qp.F32_REL_TOL: the issue's target
 
 
+def as_dtype(p, dtype):
+    return qpm.QP(*(None if v is None else jnp.asarray(v, dtype) for v in p))
+
+
 def as_f32(p):
-    return qpm.QP(*(None if v is None else jnp.asarray(v, jnp.float32) for v in p))
+    return as_dtype(p, jnp.float32)
 
 
 def test_bad_uses_are_refused_with_a_sentence():
@@ -154,7 +154,7 @@ def test_bad_uses_are_refused_with_a_sentence():
     with pytest.raises(InvalidConfig, match="qp_factor must be one of"):
         wbc.WBCConfig(qp_factor="cusolver")
     with jax.enable_x64(True):
-        qp64 = qpm.QP(*(None if v is None else jnp.asarray(v, jnp.float64) for v in p))
+        qp64 = as_dtype(p, jnp.float64)
         with pytest.raises(ValueError, match="float64"):
             qpm.solve(qp64, settings=qpm.Settings(factor="pallas-interpret"))
 
