@@ -221,6 +221,8 @@ def warp_vs_jax(m_c, B: int, steps: int) -> dict:
 
 
 def _mujoco_worker(args):
+    """One core's MuJoCo C steps; returns when they ran (perf_counter is system-wide on
+    Linux, macOS and Windows, so spans from different processes compare)."""
     m, steps = args
     import mujoco
 
@@ -229,18 +231,36 @@ def _mujoco_worker(args):
     t0 = time.perf_counter()
     for _ in range(steps):
         mujoco.mj_step(m, d)
-    return steps / (time.perf_counter() - t0)
+    return t0, time.perf_counter()
 
 
-def mujoco_c_steps_per_s(m_c, steps: int = 20000, cores: int | None = None) -> dict:
-    """MuJoCo C physics (zero torque, from `home`) on every core: total steps/s."""
+def overlapped_steps_per_s(spans: list[tuple[float, float]], steps: int) -> float:
+    """All workers' steps over the time from the first start to the last end.
+
+    Not the sum of each worker's own rate: that sum counts workers that did not overlap
+    (spawned ones start up to 0.1 s apart) as if they had. At 20,000 steps a worker it
+    overstated the total by 23-30 % on 8 and 16 cores of an H100's host (session 13)."""
+    start = min(s for s, _ in spans)
+    end = max(e for _, e in spans)
+    return len(spans) * steps / (end - start)
+
+
+def mujoco_c_steps_per_s(m_c, steps: int = 100000, cores: int | None = None) -> dict:
+    """MuJoCo C physics (zero torque, from `home`) on every core: total steps/s
+    (`overlapped_steps_per_s`, on a pool whose workers already run and imported MuJoCo)
+    and ``per_core``, the median of the workers' own rates."""
     cores = cores or os.cpu_count() or 1
     # The model itself travels (MjModel pickles): the terrain scene's tiles were made
     # movable after compiling, which its XML cannot say.
     ctx = mp.get_context("spawn")
     with ctx.Pool(cores) as pool:
-        rates = pool.map(_mujoco_worker, [(m_c, steps)] * cores)
-    return {"cores": cores, "steps_per_s": float(np.sum(rates))}
+        pool.map(_mujoco_worker, [(m_c, 10)] * cores)
+        spans = pool.map(_mujoco_worker, [(m_c, steps)] * cores)
+    return {
+        "cores": cores,
+        "steps_per_s": overlapped_steps_per_s(spans, steps),
+        "per_core": float(np.median([steps / (e - s) for s, e in spans])),
+    }
 
 
 def run(
@@ -270,7 +290,7 @@ def run(
         try:
             progs = programs(B, ticks=ticks, physics_steps=physics_steps, wcfg=wcfg, params=params)
             if ref is None:  # CPU work, while no GPU program runs
-                steps = 5000 if quick else 20000
+                steps = 5000 if quick else 100000
                 ref = mujoco_c_steps_per_s(progs.m_c, steps=steps, cores=mujoco_cores)
             compile_full, t_full = _timed(progs.full, *progs.full_args)
             mem = _peak_bytes()
@@ -298,6 +318,7 @@ def run(
             "memory_per_rollout_bytes": (mem // B) if mem else None,
             "mujoco_c_cores": ref["cores"],
             "mujoco_c_physics_steps_per_s": ref["steps_per_s"],
+            "mujoco_c_steps_per_s_per_core": ref["per_core"],
             "physics_speedup_vs_mujoco_c": phys_rate / ref["steps_per_s"],
             "controller": _non_default(wcfg),
             "physics": _non_default_physics(params),

@@ -66,6 +66,15 @@ def test_c_reference_starts_where_the_mjx_rollouts_start():
     np.testing.assert_allclose(q[0], progs.m_c.key_qpos[0], atol=0)
 
 
+def test_c_reference_counts_only_the_time_its_workers_overlap():
+    """Two workers of 1,000 steps, one after the other, ran 1,000 steps/s in all, not
+    2,000 (the sum of their own rates); run together, 2,000."""
+    assert bench.overlapped_steps_per_s([(0.0, 1.0), (1.0, 2.0)], 1000) == pytest.approx(1000)
+    assert bench.overlapped_steps_per_s([(5.0, 6.0), (5.0, 6.0)], 1000) == pytest.approx(2000)
+    ref = bench.mujoco_c_steps_per_s(bench.programs(2, ticks=1, physics_steps=1).m_c, 200, 2)
+    assert ref["cores"] == 2 and 0 < ref["steps_per_s"] <= 2 * ref["per_core"] * (1 + 1e-9)
+
+
 @pytest.mark.skipif(not bench.warp_available(), reason="needs warp-lang")
 def test_warp_physics_matches_jax_physics():
     """8 rollouts: more contacts in all than Warp allocates by default (48), which it
