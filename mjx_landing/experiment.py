@@ -134,8 +134,11 @@ def variant_batch(jobs: pd.DataFrame) -> ctl.VariantParams:
 # f383b9c the memory no longer grows with the horizon (test_walk), so a 19.5 s walk
 # needs what 300 ticks do.
 BYTES_PER_ROLLOUT = 1_000_000
-# Largest automatic batch. On an H100 the full loop ran 259 simulated s per s at 8192 and
-# 299 at 16384 (`bench`, reports/bench/bench_h100.json); larger was not measured.
+# Largest automatic batch. On an H100 with engine 3 the full loop ran 445.9 simulated s
+# per s at 16384, 454.5 at 32768 and 453.9 at 65536 (`bench`, session 13,
+# reports/bench/bench_h100_s13_*). 32768 would be 1.02x faster, but a chunk is what an
+# interrupted sweep loses: a chunk of 32768 Table II walks (19.5 s each) runs for about
+# 23 minutes, one of 16384 for about 12.
 MAX_AUTO_BATCH = 16384
 
 
