@@ -238,8 +238,9 @@ def overlapped_steps_per_s(spans: list[tuple[float, float]], steps: int) -> floa
     """All workers' steps over the time from the first start to the last end.
 
     Not the sum of each worker's own rate: that sum counts workers that did not overlap
-    (spawned ones start up to 0.1 s apart) as if they had. At 20,000 steps a worker it
-    overstated the total by 23-30 % on 8 and 16 cores of an H100's host (session 13)."""
+    (spawned ones start up to 0.1 s apart) as if they had. At 20,000 steps a worker that
+    sum was 23-30 % above all steps over the pool's wall time on 8 and 16 cores of an
+    H100's host, 2 % above at 200,000 (session 13, reports/bench/mujoco_c_h100_host_s13)."""
     start = min(s for s, _ in spans)
     end = max(e for _, e in spans)
     return len(spans) * steps / (end - start)
