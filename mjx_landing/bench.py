@@ -246,7 +246,12 @@ def overlapped_steps_per_s(spans: list[tuple[float, float]], steps: int) -> floa
     return len(spans) * steps / (end - start)
 
 
-def mujoco_c_steps_per_s(m_c, steps: int = 100000, cores: int | None = None) -> dict:
+C_STEPS = 100000
+"""MuJoCo C steps a worker: about 2 s a core on an H100's host, long enough that the
+workers' start-up (up to 0.1 s apart) is a small part of their overlap."""
+
+
+def mujoco_c_steps_per_s(m_c, steps: int = C_STEPS, cores: int | None = None) -> dict:
     """MuJoCo C physics (zero torque, from `home`) on every core: total steps/s
     (`overlapped_steps_per_s`, on a pool whose workers already run and imported MuJoCo)
     and ``per_core``, the median of the workers' own rates."""
@@ -291,7 +296,7 @@ def run(
         try:
             progs = programs(B, ticks=ticks, physics_steps=physics_steps, wcfg=wcfg, params=params)
             if ref is None:  # CPU work, while no GPU program runs
-                steps = 5000 if quick else 100000
+                steps = 5000 if quick else C_STEPS
                 ref = mujoco_c_steps_per_s(progs.m_c, steps=steps, cores=mujoco_cores)
             compile_full, t_full = _timed(progs.full, *progs.full_args)
             mem = _peak_bytes()
