@@ -32,8 +32,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import pandas as pd  # noqa: E402
 
-from mjx_landing import cli, stats, sweep  # noqa: E402
-from mjx_landing import terrain as terrain_lib  # noqa: E402
+from mjx_landing.analysis import stats
+from mjx_landing.campaign import sweep
+from mjx_landing.cli import app as cli  # noqa: E402
+from mjx_landing.plant import terrain as terrain_lib  # noqa: E402
 
 
 def _spec(args, severities):
@@ -85,7 +87,8 @@ def main(argv=None) -> int:
         ap.error("--bandwidth factors must be > 0 and --severity factors >= 0 (0: flat)")
     spec = _spec(args, args.severity)  # validated before anything compiles
     cli._enable_compile_cache()
-    from mjx_landing import experiment, wbc
+    from mjx_landing.control import wbc
+    from mjx_landing.sim import runner as experiment
 
     out = Path(args.out)
     d = wbc.WBCConfig()

@@ -1,4 +1,4 @@
-"""Benchmark of `mjx_landing.qp.solve` on controller-shaped QPs (a script, not a test).
+"""Benchmark of `mjx_landing.control.qp.solve` on controller-shaped QPs (a script, not a test).
 
     python benchmarks/bench_qp.py [--batches 1,64,1024] [--repeats 5] [--problems 50]
 
@@ -31,7 +31,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import qp_problems as qpp  # noqa: E402
 
-from mjx_landing import qp as qpm  # noqa: E402
+from mjx_landing.control import qp as qpm  # noqa: E402
 
 
 def _batch(n_stance: int, size: int, dtype, seed0: int = 0, distinct: int = 64):

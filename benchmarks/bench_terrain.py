@@ -69,7 +69,8 @@ def main() -> int:
     import numpy as np
     from mujoco import mjx
 
-    from mjx_landing import gait, model, terrain
+    from mjx_landing.control import gait
+    from mjx_landing.plant import model, terrain
 
     preset = terrain.load_preset(args.preset)
     params = model.HumanoidParams()
@@ -185,7 +186,7 @@ def _report_support(m, layout, samples, out, np) -> None:
     """How the foot that was dropped on tile 0 rests on it: sphere bottom vs tile surface."""
     import mujoco
 
-    from mjx_landing import model, terrain
+    from mjx_landing.plant import model, terrain
 
     side = model.SIDES[int(layout.foot[0])]
     gid = [m.geom(f"{side}_{c}").id for c in model.CONTACT_CORNERS]

@@ -20,8 +20,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_landing import cholinv
-from mjx_landing import qp as qpm
+from mjx_landing.control import cholinv
+from mjx_landing.control import qp as qpm
 
 
 def spd(B: int, n: int, seed: int) -> np.ndarray:

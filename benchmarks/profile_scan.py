@@ -5,7 +5,7 @@
 
 `benchmarks/profile_tick.py` times the parts of a tick as separate programs, which fuse
 differently from the real loop. This script times the real loop instead: the bench's
-program (`mjx_landing.bench.programs`: HS+HAC on Experiment 2 terrains, one compiled
+program (`mjx_landing.sim.bench.programs`: HS+HAC on Experiment 2 terrains, one compiled
 scan), run once under `jax.profiler`. Every device op it ran is attributed to the part
 of the tick whose `jax.named_scope` it carries (`rollout.make_tick`, `wbc.control`:
 measure, refs, build_qp, qp_solve, torques, physics, monitor), through the `op_name`
@@ -35,7 +35,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jax  # noqa: E402
 
-from mjx_landing import bench, wbc  # noqa: E402
+from mjx_landing.control import wbc
+from mjx_landing.sim import bench  # noqa: E402
 
 PARTS = ("measure", "refs", "build_qp", "qp_solve", "torques", "physics", "monitor")
 _PART_RE = re.compile(r"\b(" + "|".join(PARTS) + r")\b")
@@ -113,7 +114,7 @@ def traced(compiled, args):
 
 def parse_variant(text: str) -> dict:
     """'qp_iterations=4,qp_unroll=4' -> WBCConfig overrides (ints, floats or bools)."""
-    from mjx_landing.sweep import parse_fields
+    from mjx_landing.config.fields import parse_fields
 
     return parse_fields(text)
 
@@ -137,10 +138,10 @@ def main(argv=None):
     args = ap.parse_args(argv)
     B, T = args.batch, args.ticks
     variants = args.variant or ["qp_iterations=5"]
-    from mjx_landing import sweep
+    from mjx_landing.config import fields
 
     caps = parse_variant(args.physics) if args.physics else {}
-    params = sweep.physics_params(caps, "--physics")  # the defaults for no caps
+    params = fields.physics_params(caps, "--physics")  # the defaults for no caps
     dev = jax.devices()[0]
     print(
         f"device {dev.platform}:{dev.device_kind}, batch {B}, {T} control ticks, "

@@ -25,12 +25,13 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from mujoco import mjx  # noqa: E402
 
-from mjx_landing import controller as ctl  # noqa: E402
-from mjx_landing import qp as qp_lib  # noqa: E402
-from mjx_landing import rollout, wbc  # noqa: E402
-from mjx_landing import terrain as terrain_lib  # noqa: E402
-from mjx_landing.robot import measure_mjx  # noqa: E402
-from mjx_landing.walk import WalkSetup  # noqa: E402
+from mjx_landing.control import controller as ctl  # noqa: E402
+from mjx_landing.control import qp as qp_lib  # noqa: E402
+from mjx_landing.control import wbc
+from mjx_landing.plant import terrain as terrain_lib  # noqa: E402
+from mjx_landing.plant.robot import measure_mjx  # noqa: E402
+from mjx_landing.sim import rollout  # noqa: E402
+from mjx_landing.sim.walk import WalkSetup  # noqa: E402
 
 
 def _median_s(fn, *args, reps):

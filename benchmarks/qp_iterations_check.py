@@ -92,7 +92,9 @@ def main(argv=None) -> int:
         return 0
 
     from benchmarks.profile_scan import parse_variant
-    from mjx_landing import experiment, sweep, wbc
+    from mjx_landing.campaign import sweep
+    from mjx_landing.control import wbc
+    from mjx_landing.sim import runner as experiment
 
     wcfg = wbc.WBCConfig(**parse_variant(args.variant))
     spec = sweep.load_sweep("sweeps/table2.toml", overrides={"terrains": args.terrains})

@@ -20,9 +20,9 @@ import numpy as np
 from mujoco import mjx
 
 import mjx_landing
-from mjx_landing import rollout
-from mjx_landing import terrain as T
-from mjx_landing.walk import WalkSetup
+from mjx_landing.plant import terrain as T
+from mjx_landing.sim import rollout
+from mjx_landing.sim.walk import WalkSetup
 
 label, B, ticks = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 base = WalkSetup.create("HS", 10)

@@ -41,8 +41,10 @@ def _walk_states(terrain: str, trial: int, variant: str, every: int):
     """MuJoCo C walk: (model, states (n, nq+nv+nu+nv), newton iters, ls evals, success)."""
     import mujoco
 
-    from mjx_landing import experiment, reference, rollout, walk
-    from mjx_landing import terrain as terrain_lib
+    from mjx_landing.plant import terrain as terrain_lib
+    from mjx_landing.sim import mujoco_c as reference
+    from mjx_landing.sim import rollout, walk
+    from mjx_landing.sim import runner as experiment
 
     preset = experiment.load_terrain(terrain, {})
     m_c, layout, ids = experiment._terrain_model(preset, 10)

@@ -62,8 +62,8 @@ def main(argv=None):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    from mjx_landing import rollout
-    from mjx_landing.walk import WalkSetup, run_mjx
+    from mjx_landing.sim import rollout
+    from mjx_landing.sim.walk import WalkSetup, run_mjx
 
     setup = WalkSetup.create(args.style, args.steps, rcfg=rollout.RolloutConfig(log_every=1))
     met, log, timing = run_mjx(setup)

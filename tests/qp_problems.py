@@ -1,4 +1,4 @@
-"""Test problems for `mjx_landing.qp`: the whole-body-controller-shaped family and references.
+"""Test problems for `mjx_landing.control.qp`: QPs shaped like the whole-body controller's.
 
 `wbc_like_problem` builds QPs with the structure, scales and active sets of the
 controller's momentum-based whole-body QP (n = 60: 28 joint-space accelerations qdd =
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjx_landing.qp import QP
+from mjx_landing.control.qp import QP
 
 N_BASE = 6
 N_JOINT = 22

@@ -1,4 +1,4 @@
-"""`mjx_landing.bench`: its rows' record of the controller, and its Warp comparison (MJX's
+"""`mjx_landing.sim.bench`: its rows' record of the controller, and its Warp comparison (MJX's
 Warp implementation against its JAX one).
 
 Runs only where warp-lang is installed (not in CI); without it, `bench --warp` must
@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjx_landing import bench, cli
+from mjx_landing.cli import app as cli
+from mjx_landing.sim import bench
 
 WARP_QPOS_TOL = 1e-4
 """Largest |qpos_warp - qpos_jax| after 100 steps (50 ms) of the walking scene falling
@@ -20,13 +21,13 @@ model)."""
 
 
 def test_rows_record_the_controller_and_physics_settings_that_differ_from_the_defaults():
-    from mjx_landing import wbc
+    from mjx_landing.control import wbc
 
     assert bench._non_default(None) == {}
     assert bench._non_default(wbc.WBCConfig()) == {}
     exact = wbc.WBCConfig(qp_iterations=5, qp_split=False)  # engine version 1's defaults
     assert bench._non_default(exact) == {"qp_iterations": 5, "qp_split": False}
-    from mjx_landing.model import HumanoidParams
+    from mjx_landing.plant.model import HumanoidParams
 
     assert bench._non_default_physics(None) == {}
     assert bench._non_default_physics(HumanoidParams()) == {}

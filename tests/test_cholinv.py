@@ -1,4 +1,4 @@
-"""`mjx_landing.cholinv`: the Pallas inverse Cholesky kernel against XLA's Cholesky and
+"""`mjx_landing.control.cholinv`: the Pallas inverse Cholesky kernel against XLA's Cholesky and
 triangular inverse, and the QP with it against qpsolvers.
 
 On the CPU the kernel runs through Pallas' interpreter (the same kernel body, lowered to
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 import qp_problems as qpp
 
-from mjx_landing import cholinv, wbc
-from mjx_landing import qp as qpm
-from mjx_landing.exceptions import InvalidConfig
+from mjx_landing.control import cholinv, wbc
+from mjx_landing.control import qp as qpm
+from mjx_landing.errors import InvalidConfig
 
 F32_EPS = float(np.finfo(np.float32).eps)
 WELL_TOL = 64 * F32_EPS

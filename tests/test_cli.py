@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from mjx_landing import cli
+from mjx_landing.cli import app as cli
 
 
 def _run(argv, capsys):
@@ -68,7 +68,7 @@ def test_malformed_config_and_gain_files(tmp_path, capsys):
 def test_out_folder_of_another_sweep_is_refused(tmp_path, capsys):
     out = tmp_path / "o"
     out.mkdir()
-    from mjx_landing import sweep
+    from mjx_landing.campaign import sweep
 
     record = {"format": sweep._FORMAT, "engine_version": sweep.ENGINE_VERSION}
     record.update({"fingerprint": "0" * 16, "name": "other"})
@@ -111,7 +111,7 @@ def test_table2_hands_its_settings_to_the_runner_and_heads_the_report_with_them(
     and are written at the head of table2.md and into run.json (fake runner, no compile)."""
     from test_sweep import fake_metrics
 
-    from mjx_landing import experiment
+    from mjx_landing.sim import runner as experiment
 
     seen = {}
 
@@ -152,7 +152,7 @@ def test_compile_cache_location(monkeypatch, tmp_path):
 def test_a_new_chunk_size_restarts_a_folder_with_nothing_saved(tmp_path):
     """After the first chunk ran out of device memory, `--chunk-size` takes effect (no
     shard, no job order to keep); once a shard is saved the folder keeps its own."""
-    from mjx_landing import sweep
+    from mjx_landing.campaign import sweep
 
     spec = sweep.load_sweep("table2", overrides={"terrains": 2, "chunk_size": 16})
     out = tmp_path / "o"

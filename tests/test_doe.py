@@ -1,4 +1,4 @@
-"""Tests of mjx_landing.doe: designs, coding, analysis, outputs, resume and errors.
+"""Tests of mjx_landing.tuning.doe: designs, coding, analysis, outputs, resume and errors.
 
 No simulation: ``run_chunk`` is a fake whose success and errors are a known smooth
 function of the coded gains (optimum at ``X_STAR``) plus seeded noise.
@@ -16,9 +16,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mjx_landing import cli, doe, sweep
-from mjx_landing.exceptions import InvalidConfig
-from mjx_landing.gains import GAIN_SETS, make_gains
+from mjx_landing.campaign import sweep
+from mjx_landing.cli import app as cli
+from mjx_landing.config.gains import GAIN_SETS, make_gains
+from mjx_landing.errors import InvalidConfig
+from mjx_landing.tuning import doe
 
 #: The fake's optimum in coded units (b1, b3, k1 of the small test config).
 X_STAR = np.array([0.5, 0.3, -0.5])
@@ -105,7 +107,7 @@ def resumed(cfg, tmp_path_factory):
 def test_no_jax_import_and_dry_run(tmp_path):
     code = (
         "import argparse, sys\n"
-        "from mjx_landing import doe\n"
+        "from mjx_landing.tuning import doe\n"
         "p = argparse.ArgumentParser(); sub = p.add_subparsers(dest='command')\n"
         "doe.add_parser(sub)\n"
         f"a = p.parse_args(['doe', '--design', 'ccd', '--terrains', '3', '--out', "

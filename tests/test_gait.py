@@ -1,4 +1,4 @@
-"""Walking pattern (numpy) and swing-foot reference (JAX) of `mjx_landing.gait`."""
+"""Walking pattern (numpy) and swing-foot reference (JAX) of `mjx_landing.control.gait`."""
 
 import math
 
@@ -7,8 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_landing import gait
-from mjx_landing.exceptions import InvalidConfig
+from mjx_landing.control import gait
+from mjx_landing.errors import InvalidConfig
 
 LEFT0, RIGHT0 = (0.0, 0.09, 0.0), (0.0, -0.09, 0.0)
 G = gait.GRAVITY

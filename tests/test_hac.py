@@ -7,8 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_landing import hac
-from mjx_landing.exceptions import InvalidConfig
+from mjx_landing.control import hac
+from mjx_landing.errors import InvalidConfig
 
 DT = 0.001
 

@@ -1,4 +1,4 @@
-"""Impact map of section III (`mjx_landing.impact`): eq. (9) in MuJoCo C and MJX, Fig. 3.
+"""Impact map of section III (`mjx_landing.paper.impact`): eq. (9) in MuJoCo C and MJX, Fig. 3.
 
 Compiled MJX functions are shared: every float32 MJX call below uses B = 4
 configurations and K = 3 contact points (one XLA compilation), the float64 test one more.
@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjx_landing import impact
-from mjx_landing import model as model_lib
+from mjx_landing.paper import impact
+from mjx_landing.plant import model as model_lib
 
 # cond(M) of this model is ~2.8e3 at the touchdown configurations (min eigenvalue
 # 0.024 kg m^2 from the armature of the light distal joints, max 68 kg). The first-order

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_landing import model as model_lib
+from mjx_landing.plant import model as model_lib
 
 G = 9.81
 
@@ -71,7 +71,7 @@ def test_committed_xml_matches_builder():
     committed = model_lib.DEFAULT_XML_PATH.read_text()
     assert committed == model_lib.to_xml(), (
         "models/humanoid.xml is out of date with mjx_landing/model.py: "
-        "run `python -m mjx_landing.model` and commit the result"
+        "run `python -m mjx_landing.plant.model` and commit the result"
     )
 
 
@@ -269,7 +269,7 @@ def test_body_ground_gap_is_mujocos_own_contact_distance():
     """Body geoms make no contacts by default; the fall check that replaces them,
     `robot.body_ground_gap`, equals MuJoCo's plane-box/capsule/sphere distance of the same
     geoms when they do make contacts, over random poses, touching or not."""
-    from mjx_landing.robot import RobotIndex, body_ground_gap
+    from mjx_landing.plant.robot import RobotIndex, body_ground_gap
 
     m_off = model_lib.build_model()
     body_off = [g for g in range(m_off.ngeom) if m_off.geom_group[g] == model_lib.GROUP_COLLISION]

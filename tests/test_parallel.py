@@ -25,7 +25,7 @@ import pandas as pd
 import pytest
 from test_sweep import fake_metrics  # the same deterministic fake results
 
-from mjx_landing import sweep
+from mjx_landing.campaign import sweep
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -60,7 +60,9 @@ SHARDING_CODE = textwrap.dedent(
     from jax.sharding import PartitionSpec as P
     from mujoco import mjx
 
-    from mjx_landing import experiment, parallel, terrain
+    from mjx_landing.sim import runner as experiment
+    from mjx_landing.sim import sharding as parallel
+    from mjx_landing.plant import terrain
 
     assert len(jax.devices()) == 4, jax.devices()
     m = mujoco.MjModel.from_xml_string("""
@@ -168,7 +170,8 @@ REAL_CODE = textwrap.dedent(
     """
     import json, time
     import jax
-    from mjx_landing import experiment, sweep
+    from mjx_landing.sim import runner as experiment
+    from mjx_landing.campaign import sweep
     spec = sweep.SweepSpec.from_dict({
         "name": "par", "seed": 1, "terrains": 2, "steps": 1, "chunk_size": 4,
         "experiments": [{"name": "e", "terrain": "exp2",
@@ -227,8 +230,9 @@ WORKER_CODE = textwrap.dedent(
     import json, os, signal, sys, types
     sys.path.insert(0, {tests!r})
     from test_parallel import fake_metrics
-    import mjx_landing
-    from mjx_landing import cli, parallel
+    import mjx_landing.sim
+    from mjx_landing.cli import app as cli
+    from mjx_landing.campaign import workers as parallel
 
     pid = int(sys.argv[sys.argv.index("--process-id") + 1])
     crash = os.environ.get("FAKE_CRASH", "")  # "worker:call:raise|kill"
@@ -250,10 +254,10 @@ WORKER_CODE = textwrap.dedent(
                 f.write(json.dumps({{"pid": pid, "chunk": int(jobs.chunk.iloc[0])}}) + "\\n")
             return fake_metrics(jobs)
 
-    # `from mjx_landing import experiment` in the CLI gets this (no MuJoCo import)
-    fake = types.ModuleType("mjx_landing.experiment")
+    # `from mjx_landing.sim import runner` in the CLI gets this (no MuJoCo import)
+    fake = types.ModuleType("mjx_landing.sim.runner")
     fake.ChunkRunner = FakeRunner
-    sys.modules["mjx_landing.experiment"] = mjx_landing.experiment = fake
+    sys.modules["mjx_landing.sim.runner"] = mjx_landing.sim.runner = fake
     _init = parallel.init_distributed
     parallel.init_distributed = lambda c, **kw: _init(
         c, heartbeat_timeout_seconds=5, shutdown_timeout_seconds=30, **kw)
@@ -370,7 +374,7 @@ def test_two_worker_cluster_equals_one_process_and_survives_a_killed_worker(refe
 
 
 def test_cluster_flags_are_checked_before_anything_runs(tmp_path, capsys):
-    from mjx_landing import cli
+    from mjx_landing.cli import app as cli
 
     for argv, words in [
         (["--num-processes", "0"], "--num-processes must be"),
@@ -393,7 +397,7 @@ def test_cluster_flags_are_checked_before_anything_runs(tmp_path, capsys):
 def test_auto_batch_size_from_device_memory():
     """The accelerator batch: the largest power of two whose rollouts fit in half the
     memory JAX may use, capped; the cap where a device reports nothing."""
-    from mjx_landing import experiment
+    from mjx_landing.sim import runner as experiment
 
     class Dev:
         def __init__(self, stats):

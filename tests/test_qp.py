@@ -1,4 +1,4 @@
-"""Tests of `mjx_landing.qp` against qpsolvers (proxqp and quadprog, float64).
+"""Tests of `mjx_landing.control.qp` against qpsolvers (proxqp and quadprog, float64).
 
 Compiling the solver costs seconds per distinct (shapes, dtype, iteration count), so the
 tests share a dozen compiled solvers: the controller-shaped problems run at their native
@@ -22,7 +22,7 @@ import pytest
 import qp_problems as qpp
 import qpsolvers
 
-from mjx_landing import qp as qpm
+from mjx_landing.control import qp as qpm
 
 # ----------------------------------------------------------------------- tolerances
 # All tolerances live here.

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from qp_problems import kkt_problem, reference_solution, relative_error, wbc_like_problem
 
-from mjx_landing import qp
+from mjx_landing.control import qp
 
 F32_REL = 1e-3
 F64_REL = 1e-6

@@ -1,4 +1,4 @@
-"""Tests of mjx_landing.report: files written, Markdown content, loading, no JAX import."""
+"""Tests of mjx_landing.analysis.report: files written, Markdown content, loading, no JAX import."""
 
 from __future__ import annotations
 
@@ -10,13 +10,13 @@ import pandas as pd
 import pytest
 from test_stats import make_fake_results
 
-from mjx_landing import report, stats
+from mjx_landing.analysis import report, stats
 
 
 def test_stats_and_report_do_not_import_jax():
     code = (
         "import sys\n"
-        "import mjx_landing.stats, mjx_landing.report\n"
+        "import mjx_landing.analysis.stats, mjx_landing.analysis.report\n"
         "bad = sorted(m for m in ('jax', 'jaxlib', 'mujoco') if m in sys.modules)\n"
         "assert not bad, bad\n"
     )

@@ -1,4 +1,4 @@
-"""Tests of mjx_landing.stats: intervals, exact McNemar, Table II layout, pairing."""
+"""Tests of mjx_landing.analysis.stats: intervals, exact McNemar, Table II layout, pairing."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from scipy import stats as sps
 
-from mjx_landing import stats
+from mjx_landing.analysis import stats
 
 #: Success probability per experiment and variant used by make_fake_results.
 FAKE_P = {

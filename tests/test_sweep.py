@@ -1,4 +1,4 @@
-"""Tests of mjx_landing.sweep: spec validation, job expansion, chunked run and resume.
+"""Tests of mjx_landing.campaign.sweep: spec validation, job expansion, chunked run and resume.
 
 No simulation: ``run_chunk`` is a fake that computes deterministic metrics from each job.
 """
@@ -14,8 +14,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mjx_landing import stats, sweep
-from mjx_landing.exceptions import InvalidConfig
+from mjx_landing.analysis import stats
+from mjx_landing.campaign import sweep
+from mjx_landing.config import fields
+from mjx_landing.errors import InvalidConfig
 
 VARIANT_INDEX = {"FF": 0, "HS": 1, "FF+HAC": 2, "HS+HAC": 3}
 
@@ -96,7 +98,7 @@ def reference(spec, tmp_path_factory) -> pd.DataFrame:
 def test_module_does_not_import_jax_or_mujoco():
     code = (
         "import sys\n"
-        "import mjx_landing.sweep\n"
+        "import mjx_landing.campaign.sweep\n"
         "bad = sorted(m for m in ('jax', 'jaxlib', 'mujoco') if m in sys.modules)\n"
         "assert not bad, bad\n"
     )
@@ -479,8 +481,8 @@ def test_controller_table_is_recorded_and_only_what_differs_from_the_defaults_co
 def test_physics_table_is_recorded_and_builds_the_model_with_its_solver_caps():
     """[physics] changes MJX's constraint-solver caps of the chunk program's model, and
     only they: the same model otherwise, the same compiled program for every terrain."""
-    from mjx_landing import experiment
-    from mjx_landing.model import HumanoidParams
+    from mjx_landing.plant.model import HumanoidParams
+    from mjx_landing.sim import runner as experiment
 
     plain = sweep.SweepSpec.from_dict(base_dict())
     same = sweep.SweepSpec.from_dict(base_dict(physics={"solver_iterations": 4}))  # default
@@ -511,7 +513,7 @@ def test_physics_table_is_recorded_and_builds_the_model_with_its_solver_caps():
 
 
 def test_parse_fields():
-    got = sweep.parse_fields("qp_iterations=4, qp_split=true,w_com=2.5,w_foot=1e2,qp_factor=xla")
+    got = fields.parse_fields("qp_iterations=4, qp_split=true,w_com=2.5,w_foot=1e2,qp_factor=xla")
     assert got == {
         "qp_iterations": 4,
         "qp_split": True,
@@ -521,10 +523,10 @@ def test_parse_fields():
     }
     for bad, words in (("qp_iterations", "name=value"), ("w_com=2 cm", "number, true, false")):
         with pytest.raises(InvalidConfig, match=words):
-            sweep.parse_fields(bad)
+            fields.parse_fields(bad)
     # A word where a number belongs is the controller's to refuse, with a sentence.
     with pytest.raises(InvalidConfig, match="w_com must be a finite number"):
-        sweep.controller_config(sweep.parse_fields("w_com=fast"))
+        fields.controller_config(fields.parse_fields("w_com=fast"))
 
 
 def test_missing_required_field():

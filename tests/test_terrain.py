@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjx_landing import gait, model, terrain
-from mjx_landing.exceptions import InvalidConfig
+from mjx_landing.control import gait
+from mjx_landing.errors import InvalidConfig
+from mjx_landing.plant import model, terrain
 
 # Sole centres of the default plan's initial feet (the brief's 0.03 m ankle-to-sole-centre
 # offset is irrelevant here: only the footstep layout matters).
@@ -358,8 +359,9 @@ def test_experiments_1_and_2_share_one_chunk_program():
     mix them (``mix_experiments``); each job still draws from its own preset."""
     import types
 
-    from mjx_landing import experiment, sweep
-    from mjx_landing.exceptions import InvalidConfig
+    from mjx_landing.campaign import sweep
+    from mjx_landing.errors import InvalidConfig
+    from mjx_landing.sim import runner as experiment
 
     p1, p2, ob = (terrain.load_preset(n) for n in ("exp1", "exp2", "obstacle"))
     s1, s2, so = (experiment.terrain_structure(p, 10) for p in (p1, p2, ob))

@@ -103,8 +103,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjx_landing import cli, gains, tune
-from mjx_landing.exceptions import InvalidConfig
+from mjx_landing.cli import app as cli
+from mjx_landing.config import gains
+from mjx_landing.errors import InvalidConfig
+from mjx_landing.tuning import grad as tune
 
 # ---------------------------------------------------------------- cheap: no JAX compile
 
@@ -297,7 +299,7 @@ def test_holdout_spec_uses_inline_gain_sets(tmp_path):
 
 
 def test_landing_windows():
-    from mjx_landing.walk import WalkSetup
+    from mjx_landing.sim.walk import WalkSetup
 
     plan = WalkSetup.create("HS", 10).plan
     w = tune.landing_windows(plan, [3, 4], window=0.3)

@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjx_landing import rollout, wbc
-from mjx_landing.exceptions import InvalidConfig
-from mjx_landing.robot import RobotIndex, measure_mjx, measure_mujoco
-from mjx_landing.walk import WalkSetup, run_mujoco
+from mjx_landing.control import wbc
+from mjx_landing.errors import InvalidConfig
+from mjx_landing.plant.robot import RobotIndex, measure_mjx, measure_mujoco
+from mjx_landing.sim import rollout
+from mjx_landing.sim.walk import WalkSetup, run_mujoco
 
 # float32 MJX against float64 MuJoCo C after identical inputs: relative rounding of
 # 1.2e-7 amplified by the kinematic chain and by mass-matrix entries spanning
@@ -32,7 +33,7 @@ BATCH_ATOL_QPOS = 1e-3  # m or rad
 
 @pytest.fixture(scope="session")
 def m_c():
-    from mjx_landing import model as model_lib
+    from mjx_landing.plant import model as model_lib
 
     return model_lib.load_model()
 

@@ -28,12 +28,13 @@ import numpy as np
 import pytest
 from qp_problems import reference_solution, relative_error
 
-from mjx_landing import controller as ctl
-from mjx_landing import qp as qp_lib
-from mjx_landing import rollout, wbc
-from mjx_landing.exceptions import InvalidConfig
-from mjx_landing.robot import measure_mujoco
-from mjx_landing.walk import WalkSetup
+from mjx_landing.control import controller as ctl
+from mjx_landing.control import qp as qp_lib
+from mjx_landing.control import wbc
+from mjx_landing.errors import InvalidConfig
+from mjx_landing.plant.robot import measure_mujoco
+from mjx_landing.sim import rollout
+from mjx_landing.sim.walk import WalkSetup
 
 F64_REL = 1e-6
 F32_REL = 1e-3

@@ -14,7 +14,7 @@ for B in ${BATCHES:-4096 16384}; do
 for S in ${STEPS:-600}; do
 timeout ${T:-260} python3 - $B $S <<'PY' 2>&1 | grep -v "^Module \|iterations limit reached\|warn_overflow" | tee -a $OUT/warp.log
 import json, os, sys, jax
-from mjx_landing import bench
+from mjx_landing.sim import bench
 B, S = int(sys.argv[1]), int(sys.argv[2])
 progs = bench.programs(B, ticks=1, physics_steps=1)
 row = bench.warp_vs_jax(progs.m_c, B, S)

@@ -1,0 +1,152 @@
+"""Hybrid admittance control, HAC (paper section IV, eq. 11-13).
+
+After the force/torque sensor detects an (early) contact of the swing foot, the
+swing-foot reference of (4) is modified, x_d* = x_d + x_l + x_s (eq. 11):
+
+- landing-related axes (z, roll, pitch) in the contact frame {C}: the admittance
+  M_d e_l'' + B_d e_l' + K_d e_l = P_l^T lambda_C (eq. 12-13), integrated at the control
+  rate, lifts and tilts the reference so the foot complies with the ground it met;
+- slip-related axes (x, y, yaw): the reference is reset to the pose at the moment of
+  contact, with zero velocity, so the foot does not slide towards the original target.
+
+Without contact the reference is the original task (the adjustment is zero). Both are
+re-initialized at every lift-off.
+
+Heel strike: the admittance integrates only while a contact is unexpected, i.e. in late
+swing up to the planned touchdown. Through the planned heel roll that follows, it holds
+the adjustment it reached (no integration, zero rates): the load the heel then takes is
+the planned weight transfer, not a disturbance. Integrating through the roll made the
+reference yield to body weight (e = lambda / K_d, about 1 cm), and the hand-over to
+stance at the end of the roll then slammed the foot down: 2000 N peaks against 600 N
+without HAC in the first Table II runs (reports/figures/fig6_gain_sets.png).
+
+{C} is the foot's heading at contact with a vertical z axis; tiles tilt by at most a few
+degrees, and the roll/pitch admittance takes up the rest.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from mjx_landing.config.gains import GAIN_SETS, HACGains, make_gains  # noqa: F401  (re-exported)
+
+
+class HACState(NamedTuple):
+    """Per-foot admittance state (leading axis: foot 0 left, 1 right)."""
+
+    active: jax.Array  # (2,) bool, contact detected in this swing
+    e: jax.Array  # (2, 3) adjustment of (z [m], roll [rad], pitch [rad]) in {C}
+    e_dot: jax.Array  # (2, 3)
+    e_ddot: jax.Array  # (2, 3)
+    contact_pos: jax.Array  # (2, 3) m sole centre at contact (slip reset)
+    contact_yaw: jax.Array  # (2,) rad foot heading at contact; {C} = R_z(yaw)
+
+
+def init_state(dtype=jnp.float32) -> HACState:
+    z3 = jnp.zeros((2, 3), dtype)
+    return HACState(
+        active=jnp.zeros((2,), bool),
+        e=z3,
+        e_dot=z3,
+        e_ddot=z3,
+        contact_pos=z3,
+        contact_yaw=jnp.zeros((2,), dtype),
+    )
+
+
+def rot_z(yaw):
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    o, i = jnp.zeros_like(c), jnp.ones_like(c)
+    return jnp.stack([jnp.stack([c, -s, o]), jnp.stack([s, c, o]), jnp.stack([o, o, i])])
+
+
+def _exp_so3(w):
+    """Rotation matrix of a rotation vector (Rodrigues), safe at zero."""
+    th = jnp.sqrt(w @ w + 1e-24)
+    k = w / th
+    K = jnp.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]], w.dtype)
+    return jnp.eye(3, dtype=w.dtype) + jnp.sin(th) * K + (1 - jnp.cos(th)) * (K @ K)
+
+
+def update(
+    gains: HACGains,
+    st: HACState,
+    *,
+    contact: jax.Array,
+    window: jax.Array,
+    reset: jax.Array,
+    hold: jax.Array | None = None,
+    sole_pos: jax.Array,
+    sole_rot: jax.Array,
+    force: jax.Array,
+    moment: jax.Array,
+    dt: float,
+) -> HACState:
+    """Advance the admittance (13) by one control period.
+
+    contact (2,) bool: the sensor reports contact now; window (2,) bool: the foot is in
+    a phase where HAC acts (late swing, heel roll); hold (2,) bool, inside the window:
+    keep the adjustment without integrating (the planned heel roll; None = never);
+    reset (2,) bool: lift-off, state re-initialized. force, moment (2, 3): ground
+    reaction on each foot in world frame, the moment about the sole centre.
+    """
+    dtype = st.e.dtype
+    yaw = jnp.arctan2(sole_rot[:, 1, 0], sole_rot[:, 0, 0])
+    start = window & contact & ~st.active
+    active = (st.active | start) & window
+    contact_pos = jnp.where(start[:, None], sole_pos, st.contact_pos)
+    contact_yaw = jnp.where(start, yaw, st.contact_yaw)
+    Rc = jax.vmap(rot_z)(contact_yaw)  # (2, 3, 3)
+    f_c = jnp.einsum("kji,kj->ki", Rc, force)
+    m_c = jnp.einsum("kji,kj->ki", Rc, moment)
+    lam = jnp.stack([f_c[:, 2], m_c[:, 0], m_c[:, 1]], axis=1)  # P_l^T lambda_C
+    e_ddot = (lam - gains.b * st.e_dot - gains.k * st.e) / gains.m  # eq. (13)
+    integrate = active if hold is None else active & ~hold
+    e_ddot = jnp.where(integrate[:, None], e_ddot, 0.0)
+    e_dot = jnp.where(integrate[:, None], st.e_dot + dt * e_ddot, 0.0)
+    e = st.e + dt * e_dot
+    keep = (active & ~reset)[:, None]
+    zero = jnp.zeros_like(e)
+    return HACState(
+        active=active & ~reset,
+        e=jnp.where(keep, e, zero).astype(dtype),
+        e_dot=jnp.where(keep, e_dot, zero).astype(dtype),
+        e_ddot=jnp.where(keep, e_ddot, zero).astype(dtype),
+        contact_pos=contact_pos.astype(dtype),
+        contact_yaw=contact_yaw.astype(dtype),
+    )
+
+
+def modify_reference(st: HACState, k: int, pos, vel, acc, rot, angvel, angacc):
+    """x_d* = x_d + x_l + x_s (eq. 11) for foot k; unchanged where HAC is inactive."""
+    Rc = rot_z(st.contact_yaw[k])
+    e, ed, edd = st.e[k], st.e_dot[k], st.e_ddot[k]
+    # Translation in {C}: slip axes reset to the contact point with zero rates,
+    # z = original + admittance adjustment.
+    cp = Rc.T @ pos
+    cc = Rc.T @ st.contact_pos[k]
+    cv, ca = Rc.T @ vel, Rc.T @ acc
+    pos_s = Rc @ jnp.stack([cc[0], cc[1], cp[2] + e[0]])
+    vel_s = Rc @ jnp.stack([0.0 * cv[0], 0.0 * cv[1], cv[2] + ed[0]])
+    acc_s = Rc @ jnp.stack([0.0 * ca[0], 0.0 * ca[1], ca[2] + edd[0]])
+    # Orientation: yaw reset to the contact heading, then the roll/pitch adjustment
+    # about {C}'s x and y axes.
+    yaw_d = jnp.arctan2(rot[1, 0], rot[0, 0])
+    w_adj = Rc[:, :2] @ e[1:]
+    rot_s = _exp_so3(w_adj) @ rot_z(st.contact_yaw[k] - yaw_d) @ rot
+    flat = jnp.array([1.0, 1.0, 0.0], pos.dtype)
+    angvel_s = angvel * flat + Rc[:, :2] @ ed[1:]
+    angacc_s = angacc * flat + Rc[:, :2] @ edd[1:]
+    on = st.active[k]
+    pick = lambda a, b: jnp.where(on, a, b)  # noqa: E731
+    return (
+        pick(pos_s, pos),
+        pick(vel_s, vel),
+        pick(acc_s, acc),
+        pick(rot_s, rot),
+        pick(angvel_s, angvel),
+        pick(angacc_s, angacc),
+    )

@@ -1,0 +1,351 @@
+"""Landing experiments on terrain: the simulator behind `table2` and `sweep`.
+
+`ChunkRunner` is the `run_chunk` of `sweep.run_sweep`: a chunk of rollout jobs (one
+terrain preset, many trials x variants) becomes one vmapped MJX rollout, with the
+terrain (batched tile poses), the variant (FF/HS, heel angle, HAC and its gains) as
+per-rollout arrays. One compiled program serves every chunk of a sweep: the chunk is
+padded to the sweep's chunk size.
+
+With several devices (default: every local device of the process) the batch is sharded
+over them (`sharding.shard_vmap`: a 1-D mesh over the batch axis, ``P('batch')`` on the
+batched model fields ``geom_pos``/``geom_quat``, the initial data and the variant
+parameters; the schedule and the other model fields replicated). The compiled batch is
+then the chunk size rounded up to a multiple of the device count, the chunk padded to it.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+from mujoco import mjx
+
+from mjx_landing.config import gains as gains_lib
+from mjx_landing.control import controller as ctl
+from mjx_landing.plant import terrain as terrain_lib
+from mjx_landing.sim import rollout, sharding
+from mjx_landing.sim.walk import WalkSetup
+
+
+@dataclass
+class _Compiled:
+    setup: WalkSetup
+    mx: mjx.Model
+    layout: terrain_lib.TileLayout
+    tile_ids: np.ndarray
+    preset: terrain_lib.TerrainPreset
+    fn: object
+    sched: ctl.Schedule
+    d0: mjx.Data
+    in_axes: object
+    compile_s: float
+    shardings: tuple | None = None
+    """Per-argument input shardings (model, d0, schedule, variant); None on one device."""
+    structure: str = ""
+    """`terrain_structure` of the model the program was built on."""
+
+
+def load_terrain(ref: str, overrides: dict | None) -> terrain_lib.TerrainPreset:
+    """A preset by name or path, with field overrides (e.g. {"height_range": [0, 0.02]})."""
+    preset = terrain_lib.load_preset(ref)
+    if overrides:
+        fields = dict(preset.__dict__)
+        for k, v in overrides.items():
+            if k not in fields:
+                from mjx_landing.errors import InvalidConfig
+
+                raise InvalidConfig(
+                    f"terrain override {k!r} is not a field of preset {preset.name!r}: "
+                    f"use one of {', '.join(sorted(fields))}."
+                )
+            fields[k] = tuple(v) if isinstance(v, list) else v
+        preset = type(preset)(**fields)
+    return preset
+
+
+def _structure_hash(m_c, layout, ids) -> str:
+    import hashlib
+
+    import mujoco
+
+    buf = np.zeros(mujoco.mj_sizeModel(m_c), np.uint8)
+    mujoco.mj_saveModel(m_c, None, buf)
+    h = hashlib.sha256(buf.tobytes())
+    for a in (*layout, ids):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()[:16]
+
+
+def _terrain_model(preset: terrain_lib.TerrainPreset, steps: int, gait_overrides=None, params=None):
+    base = WalkSetup.create("HS", steps, **(gait_overrides or {}))
+    kw = {} if params is None else {"params": params}
+    return terrain_lib.build_terrain_model(
+        preset, base.plan.footstep_pos, base.plan.footstep_foot, **kw
+    )
+
+
+def terrain_structure(
+    preset: terrain_lib.TerrainPreset, steps: int, gait_overrides=None, params=None
+) -> str:
+    """A hash of the MuJoCo model (and tile layout) a preset's chunk program is built on.
+
+    Presets with equal hashes differ only in what each rollout draws (tile heights and
+    tilts, passed per rollout as batched model fields), so one compiled program runs
+    them all, and a chunk may mix their rollouts (``mix_experiments``): Experiment 1 and
+    2 share one (same tiles, only the ranges differ). ``params``: the robot's
+    `model.HumanoidParams` (default: the defaults), e.g. a sweep's solver caps.
+    """
+    return _structure_hash(*_terrain_model(preset, steps, gait_overrides, params))
+
+
+def experiments_share_program(spec) -> bool:
+    """Whether every experiment of a sweep spec runs in one chunk program (see
+    `terrain_structure`), so that its chunks may mix experiments."""
+    params = spec.physics_params()
+    keys = {
+        terrain_structure(load_terrain(e.terrain, e.overrides_dict), spec.steps, params=params)
+        for e in spec.experiments
+    }
+    return len(keys) == 1
+
+
+def variant_batch(jobs: pd.DataFrame) -> ctl.VariantParams:
+    """VariantParams with a leading axis over the jobs (numpy float64)."""
+    vps = []
+    for row in jobs.itertuples():
+        if row.hac:
+            g = gains_lib.HACGains(
+                *(np.asarray(json.loads(getattr(row, f"gains_{n}")), float) for n in "mbk")
+            )
+        else:
+            g = gains_lib.make_gains("proposed")  # unused: HAC is off
+        vps.append(ctl.variant_params(row.style, float(row.heel_angle_deg), bool(row.hac), g))
+    return jax.tree_util.tree_map(lambda *a: np.stack(a), *vps)
+
+
+# Device memory one rollout of the chunk program needs, with a 3x margin: the bench
+# measured 0.32 MB per rollout (peak bytes in use / batch) on an H100 at 8192 and 16384,
+# over 300 ticks. That run still stacked a log sample per tick (0.15 MB of it); since
+# f383b9c the memory no longer grows with the horizon (test_walk), so a 19.5 s walk
+# needs what 300 ticks do.
+BYTES_PER_ROLLOUT = 1_000_000
+# Largest automatic batch. On an H100 with engine 3 the full loop ran 445.9 simulated s
+# per s at 16384, 454.5 at 32768 and 453.9 at 65536 (`bench`, session 13,
+# reports/bench/bench_h100_s13_*). 32768 would be 1.02x faster, but a chunk is what an
+# interrupted sweep loses: a chunk of 32768 Table II walks (19.5 s each) runs for about
+# 23 minutes, one of 16384 for about 12.
+MAX_AUTO_BATCH = 16384
+
+
+def auto_batch_size(device=None, *, cap: int = MAX_AUTO_BATCH) -> int:
+    """The batch for an accelerator: the largest power of two up to ``cap`` whose
+    rollouts fit in half of the device memory JAX may use (``cap`` if it does not say)."""
+    device = device or jax.local_devices()[0]
+    try:
+        limit = (device.memory_stats() or {}).get("bytes_limit")
+    except Exception:  # noqa: BLE001 - backends without memory statistics
+        limit = None
+    if not limit:
+        return int(cap)
+    n = max(1, int(0.5 * limit // BYTES_PER_ROLLOUT))
+    return int(min(cap, 2 ** (n.bit_length() - 1)))
+
+
+class ChunkRunner:
+    """Callable jobs -> results for `sweep.run_sweep`, caching compiled programs.
+
+    ``batch_size``: the most jobs of a chunk. ``devices``: where the batch runs, sharded
+    over them: None = every local device, an int k = the first k local devices, or a
+    list of local devices; the compiled batch (:attr:`compiled_batch_size`) is
+    ``batch_size`` rounded up to a multiple of their number. ``gait_overrides``: fields
+    of `gait.GaitConfig` for every walk (e.g. shorter ``t_init``/``t_final`` in tests).
+    ``wcfg``: the whole-body controller's gains and weights (`wbc.WBCConfig`; default
+    its defaults), e.g. stiffer swing-foot gains in a sensitivity study. ``params``: the
+    robot model's `model.HumanoidParams` (default its defaults), e.g. the constraint
+    solver's caps of a sweep's ``[physics]``.
+    """
+
+    def __init__(
+        self,
+        batch_size: int,
+        *,
+        log_every: int = 0,
+        verbose: bool = True,
+        devices=None,
+        gait_overrides: dict | None = None,
+        wcfg=None,
+        params=None,
+    ):
+        self.batch_size = int(batch_size)
+        if self.batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size!r}")
+        self.log_every = log_every
+        self.verbose = verbose
+        self.devices = sharding.resolve_devices(devices)
+        self.compiled_batch_size = sharding.round_up(self.batch_size, len(self.devices))
+        self.gait_overrides = dict(gait_overrides or {})
+        self.wcfg = wcfg
+        self.params = params
+        self._cache: dict[tuple, _Compiled] = {}
+        # (terrain ref, overrides, steps) -> cache key: a chunk that hits the cache does
+        # not rebuild and hash its MuJoCo model again
+        self._keys: dict[tuple, tuple] = {}
+        self.last_logs = None
+
+    def _compiled(
+        self, terrain_ref: str, overrides: dict, steps: int, *, compile: bool = True
+    ) -> _Compiled:
+        """The chunk program and its inputs; with ``compile=False`` everything but the
+        compile (``fn`` is then the jitted function, ``compile_s`` NaN, nothing cached):
+        for callers that build their own program from the parts, like `bench`."""
+        ref_key = (terrain_ref, json.dumps(overrides, sort_keys=True), steps)
+        if compile and self._keys.get(ref_key) in self._cache:
+            return self._cache[self._keys[ref_key]]
+        preset = load_terrain(terrain_ref, overrides)
+        m_c, layout, ids = _terrain_model(preset, steps, self.gait_overrides, self.params)
+        # Keyed by the model, not the preset's name: Experiment 1 and 2 (and any presets
+        # that differ only in their draws) share one compiled program.
+        key = (_structure_hash(m_c, layout, ids), steps)
+        self._keys[ref_key] = key
+        if key in self._cache:
+            return self._cache[key]
+        rcfg = rollout.RolloutConfig(log_every=self.log_every)
+        setup = WalkSetup.create(
+            "HS", steps, m_c=m_c, rcfg=rcfg, wcfg=self.wcfg, **self.gait_overrides
+        )
+        # mjx puts on jax.devices()[0], which another process owns under jax.distributed
+        dev = self.devices[0]
+        mx = mjx.put_model(m_c, device=dev)
+        w = setup.walker(mx)
+        sim = rollout.make_simulate(w)
+        sched = rollout.pad_schedule(w, setup.schedule)
+        B = self.compiled_batch_size
+        d1 = mjx.put_data(m_c, rollout.initial_data(m_c), device=dev)  # = initial_batch()
+        d0 = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (B,) + a.shape), d1)
+        trials = np.zeros(B, int)
+        mx_b, in_axes = terrain_lib.batch_model(
+            mx, ids, terrain_lib.sample_batch(preset, layout, 0, trials)
+        )
+        vp = jax.tree_util.tree_map(
+            lambda a: jnp.broadcast_to(jnp.asarray(a, jnp.float32), (B,) + np.shape(a)),
+            setup.variant,
+        )
+        axes = (in_axes, 0, None, 0)
+        nd = len(self.devices)
+        if nd == 1:
+            shardings = None
+            fn = jax.jit(jax.vmap(sim, in_axes=axes))
+            d0, sched = jax.device_put((d0, sched), dev)
+            mx_b, vp = jax.device_put((mx_b, vp), dev)
+        else:
+            mesh = sharding.batch_mesh(self.devices)
+            shardings = sharding.batch_shardings(axes, mesh)
+            fn = sharding.shard_vmap(sim, axes, mesh)
+            mx_b, d0, sched, vp = jax.device_put((mx_b, d0, sched, vp), shardings)
+        if not compile:
+            return _Compiled(
+                setup, mx, layout, ids, preset, fn, sched, d0, in_axes, float("nan"), shardings,
+                key[0],
+            )  # fmt: skip
+        if self.verbose:
+            on = f", sharded over {nd} devices" if nd > 1 else ""
+            print(
+                f"compiling the batched rollout ({B} rollouts, {preset.name}{on}) ...", flush=True
+            )
+        t0 = time.perf_counter()
+        compiled = fn.lower(mx_b, d0, sched, vp).compile()
+        c = _Compiled(
+            setup, mx, layout, ids, preset, compiled, sched, d0, in_axes,
+            time.perf_counter() - t0, shardings, key[0],
+        )  # fmt: skip
+        self._cache[key] = c
+        if self.verbose:
+            print(f"compiled in {c.compile_s:.0f} s", flush=True)
+        return c
+
+    def _chunk_presets(self, jobs: pd.DataFrame, c: _Compiled) -> list:
+        """Each job's own terrain preset; a chunk may mix presets (``mix_experiments``)
+        only where they share the compiled program (`terrain_structure`)."""
+        by_key = {}
+        out = []
+        for ref, ov, steps in zip(jobs.terrain, jobs.overrides, jobs.steps, strict=True):
+            key = (ref, ov if isinstance(ov, str) else "{}")
+            if key not in by_key:
+                preset = load_terrain(ref, json.loads(key[1]))
+                if preset != c.preset:
+                    ref_key = (ref, json.dumps(json.loads(key[1]), sort_keys=True), int(steps))
+                    if ref_key not in self._keys:
+                        mine = terrain_structure(
+                            preset, int(steps), self.gait_overrides, self.params
+                        )
+                        self._keys[ref_key] = (mine, int(steps))
+                    if self._keys[ref_key][0] != c.structure:
+                        from mjx_landing.errors import InvalidConfig
+
+                        raise InvalidConfig(
+                            f"terrains {c.preset.name!r} and {preset.name!r} need different "
+                            "simulation programs, so their rollouts cannot share a chunk; "
+                            "set mix_experiments = false in the sweep file."
+                        )
+                by_key[key] = preset
+            out.append(by_key[key])
+        return out
+
+    def __call__(self, jobs: pd.DataFrame) -> pd.DataFrame:
+        first = jobs.iloc[0]
+        overrides = json.loads(first.overrides) if isinstance(first.overrides, str) else {}
+        c = self._compiled(first.terrain, overrides, int(first.steps))
+        n = len(jobs)
+        B = self.compiled_batch_size
+        if n > B:
+            raise ValueError(f"a chunk of {n} jobs exceeds the compiled batch size {B}")
+        padded = pd.concat([jobs] + [jobs.iloc[[0]]] * (B - n), ignore_index=True)
+        seeds = padded.seed.to_numpy()
+        presets = self._chunk_presets(padded, c)
+        samples = [
+            terrain_lib.sample_terrain(p, c.layout, int(s), int(t))
+            for p, s, t in zip(presets, seeds, padded.trial.to_numpy(), strict=True)
+        ]
+        samples = terrain_lib.TerrainSample(*(np.stack(x) for x in zip(*samples, strict=True)))
+        mx_b, _ = terrain_lib.batch_model(c.mx, c.tile_ids, samples)
+        vp = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float32), variant_batch(padded))
+        if c.shardings is None:
+            mx_b, vp = jax.device_put((mx_b, vp), self.devices[0])
+        else:
+            mx_b, vp = jax.device_put((mx_b, vp), (c.shardings[0], c.shardings[3]))
+        met, log, _ = jax.block_until_ready(c.fn(mx_b, c.d0, c.sched, vp))
+        met = jax.tree_util.tree_map(np.asarray, met)
+        self.last_logs = log if self.log_every else None
+        rows = []
+        for i in range(n):
+            mi = jax.tree_util.tree_map(lambda a, i=i: a[i], met)
+            s = rollout.summarize(mi, c.setup.plan, c.setup.rcfg)
+            peak = s["peak_contact_force_n"]
+            rows.append(
+                {
+                    "job": int(jobs.job.iloc[i]),
+                    "success": bool(s["success"]),
+                    "failure_mode": s["failure_mode"],
+                    "failure_time_s": (
+                        float(s["failure_time_s"]) if s["failure_time_s"] else np.nan
+                    ),
+                    "steps_completed": int(s["steps_completed"]),
+                    "peak_impact_force_n": float(max(peak)) if peak else np.nan,
+                    "foot_placement_error_max_m": s["foot_placement_error_max_m"],
+                    "foot_z_error_m": s["foot_z_error_m"],
+                    "foot_z_vel_error_mps": s["foot_z_vel_error_mps"],
+                    "com_error_rms_m": s["com_tracking_rms_m"],
+                    "zmp_error_rms_m": s["zmp_tracking_rms_m"],
+                    "slip_max_m": s["slip_max_m"],
+                    "qp_failures": s["qp_failures"],
+                    "severity": float(samples.max_height[i]),
+                    "max_height_m": float(samples.max_height[i]),
+                    "max_tilt_deg": float(np.rad2deg(samples.max_tilt[i])),
+                }
+            )
+        return pd.DataFrame(rows)
