@@ -114,7 +114,7 @@ def traced(compiled, args):
 
 def parse_variant(text: str) -> dict:
     """'qp_iterations=4,qp_unroll=4' -> WBCConfig overrides (ints, floats or bools)."""
-    from mjx_landing.config.fields import parse_fields
+    from mjx_landing.campaign.settings import parse_fields
 
     return parse_fields(text)
 
@@ -138,7 +138,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     B, T = args.batch, args.ticks
     variants = args.variant or ["qp_iterations=5"]
-    from mjx_landing.config import fields
+    from mjx_landing.campaign import settings as fields
 
     caps = parse_variant(args.physics) if args.physics else {}
     params = fields.physics_params(caps, "--physics")  # the defaults for no caps

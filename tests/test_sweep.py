@@ -15,8 +15,8 @@ import pandas as pd
 import pytest
 
 from mjx_landing.analysis import stats
+from mjx_landing.campaign import settings as fields
 from mjx_landing.campaign import sweep
-from mjx_landing.config import fields
 from mjx_landing.errors import InvalidConfig
 
 VARIANT_INDEX = {"FF": 0, "HS": 1, "FF+HAC": 2, "HS+HAC": 3}

@@ -319,8 +319,8 @@ def _gains_for_sweep(value: str):
 def _cmd_table2(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from mjx_landing.campaign import settings as fields
     from mjx_landing.campaign import sweep
-    from mjx_landing.config import fields
     from mjx_landing.errors import MjxLandingError
 
     if args.terrains is not None and args.terrains <= 0:
@@ -401,7 +401,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.batch is not None and any(b <= 0 for b in args.batch):
         return _fail("--batch sizes must be positive integers.")
     wcfg = params = None
-    from mjx_landing.config import fields
+    from mjx_landing.campaign import settings as fields
     from mjx_landing.errors import MjxLandingError
 
     try:

@@ -31,7 +31,6 @@ import numpy as np
 from mujoco import mjx
 
 from mjx_landing import errors
-from mjx_landing.config import fields
 from mjx_landing.plant import terrain as terrain_lib
 from mjx_landing.sim import rollout
 from mjx_landing.sim import runner as experiment
@@ -350,12 +349,15 @@ def _non_default(wcfg) -> dict:
 
 
 def _non_default_physics(params) -> dict:
-    """The solver caps (`fields.PHYSICS_FIELDS`) that differ from the defaults."""
+    """The solver caps (`PHYSICS_FIELDS`) that differ from the defaults."""
     if params is None:
         return {}
-    # The [physics] parser keeps exactly the fields that differ from the defaults.
-    caps = {k: getattr(params, k) for k in fields.PHYSICS_FIELDS}
-    return dict(fields.parse_physics(caps, "bench"))
+    from mjx_landing.plant.params import PHYSICS_FIELDS, HumanoidParams
+
+    default = HumanoidParams()
+    return {
+        k: getattr(params, k) for k in PHYSICS_FIELDS if getattr(params, k) != getattr(default, k)
+    }
 
 
 def markdown(rows: list[dict]) -> str:

@@ -60,9 +60,7 @@ def controller_config(fields: Mapping[str, Any], source: str = "<cli>"):
     return wbc.WBCConfig(**dict(parse_controller(dict(fields), source)))
 
 
-# The physics settings a sweep may change: MJX's constraint-solver caps. Anything else of
-# the robot model (masses, friction, timestep) would change the experiment itself.
-PHYSICS_FIELDS = ("solver_iterations", "ls_iterations")
+from mjx_landing.plant.params import PHYSICS_FIELDS  # noqa: E402  (re-exported)
 
 
 def parse_physics(raw: Any, src: str) -> tuple[tuple[str, Any], ...]:
