@@ -138,10 +138,10 @@ def main(argv=None):
     args = ap.parse_args(argv)
     B, T = args.batch, args.ticks
     variants = args.variant or ["qp_iterations=5"]
-    from mjx_landing.campaign import settings as fields
+    from mjx_landing.campaign import settings
 
     caps = parse_variant(args.physics) if args.physics else {}
-    params = fields.physics_params(caps, "--physics")  # the defaults for no caps
+    params = settings.physics_params(caps, "--physics")  # the defaults for no caps
     dev = jax.devices()[0]
     print(
         f"device {dev.platform}:{dev.device_kind}, batch {B}, {T} control ticks, "

@@ -15,8 +15,7 @@ import pandas as pd
 import pytest
 
 from mjx_landing.analysis import stats
-from mjx_landing.campaign import settings as fields
-from mjx_landing.campaign import sweep
+from mjx_landing.campaign import settings, sweep
 from mjx_landing.errors import InvalidConfig
 
 VARIANT_INDEX = {"FF": 0, "HS": 1, "FF+HAC": 2, "HS+HAC": 3}
@@ -513,7 +512,7 @@ def test_physics_table_is_recorded_and_builds_the_model_with_its_solver_caps():
 
 
 def test_parse_fields():
-    got = fields.parse_fields("qp_iterations=4, qp_split=true,w_com=2.5,w_foot=1e2,qp_factor=xla")
+    got = settings.parse_fields("qp_iterations=4, qp_split=true,w_com=2.5,w_foot=1e2,qp_factor=xla")
     assert got == {
         "qp_iterations": 4,
         "qp_split": True,
@@ -523,10 +522,10 @@ def test_parse_fields():
     }
     for bad, words in (("qp_iterations", "name=value"), ("w_com=2 cm", "number, true, false")):
         with pytest.raises(InvalidConfig, match=words):
-            fields.parse_fields(bad)
+            settings.parse_fields(bad)
     # A word where a number belongs is the controller's to refuse, with a sentence.
     with pytest.raises(InvalidConfig, match="w_com must be a finite number"):
-        fields.controller_config(fields.parse_fields("w_com=fast"))
+        settings.controller_config(settings.parse_fields("w_com=fast"))
 
 
 def test_missing_required_field():

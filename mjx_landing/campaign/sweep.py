@@ -89,7 +89,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from mjx_landing.config import fields, paths
+from mjx_landing.campaign import settings
+from mjx_landing.config import paths
 from mjx_landing.config.files import read_toml
 from mjx_landing.errors import InvalidConfig, MjxLandingError, is_out_of_memory
 
@@ -282,7 +283,7 @@ class SweepSpec:
 
     def physics_params(self):
         """The robot model's parameters with `physics`: `model.HumanoidParams`."""
-        return fields.physics_params(dict(self.physics))
+        return settings.physics_params(dict(self.physics))
 
     @property
     def fingerprint(self) -> str:
@@ -402,7 +403,7 @@ def _parse_experiments(raw: list, src: str) -> tuple[Experiment, ...]:
     for i, e in enumerate(raw):
         where = f"experiments[{i}]"
         kind = "{name = ..., terrain = ..., overrides = {...}}"
-        fields.check_table(e, src, where, kind, _EXPERIMENT_FIELDS)
+        settings.check_table(e, src, where, kind, _EXPERIMENT_FIELDS)
         name = e.get("name")
         if not isinstance(name, str) or not _NAME_RE.match(name):
             raise _fail(
@@ -554,8 +555,8 @@ def _parse(d: Mapping[str, Any], src: str) -> SweepSpec:
     angles_t = tuple(float(a) for a in angles)
     if len(set(angles_t)) != len(angles_t):
         raise _fail(src, "field 'heel_angles_deg' lists an angle twice; list each once.")
-    controller = fields.parse_controller(d.get("controller", {}), src)
-    physics = fields.parse_physics(d.get("physics", {}), src)
+    controller = settings.parse_controller(d.get("controller", {}), src)
+    physics = settings.parse_physics(d.get("physics", {}), src)
     return SweepSpec(
         name=name,
         seed=seed,

@@ -319,8 +319,7 @@ def _gains_for_sweep(value: str):
 def _cmd_table2(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from mjx_landing.campaign import settings as fields
-    from mjx_landing.campaign import sweep
+    from mjx_landing.campaign import settings, sweep
     from mjx_landing.errors import MjxLandingError
 
     if args.terrains is not None and args.terrains <= 0:
@@ -344,9 +343,9 @@ def _cmd_table2(args: argparse.Namespace) -> int:
         if args.chunk_size is not None:
             overrides["chunk_size"] = args.chunk_size
         if args.controller is not None:
-            overrides["controller"] = fields.parse_fields(args.controller)
+            overrides["controller"] = settings.parse_fields(args.controller)
         if args.physics is not None:
-            overrides["physics"] = fields.parse_fields(args.physics)
+            overrides["physics"] = settings.parse_fields(args.physics)
         spec = sweep.load_sweep(args.config or "table2", overrides=overrides)
     except MjxLandingError as e:
         return _fail(str(e))
@@ -401,14 +400,15 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.batch is not None and any(b <= 0 for b in args.batch):
         return _fail("--batch sizes must be positive integers.")
     wcfg = params = None
-    from mjx_landing.campaign import settings as fields
+    from mjx_landing.campaign import settings
     from mjx_landing.errors import MjxLandingError
 
     try:
         if args.controller is not None:
-            wcfg = fields.controller_config(fields.parse_fields(args.controller), "--controller")
+            fields = settings.parse_fields(args.controller)
+            wcfg = settings.controller_config(fields, "--controller")
         if args.physics is not None:
-            params = fields.physics_params(fields.parse_fields(args.physics), "--physics")
+            params = settings.physics_params(settings.parse_fields(args.physics), "--physics")
     except MjxLandingError as e:
         return _fail(str(e))
     from mjx_landing.sim import bench
