@@ -5,8 +5,8 @@
         --out out/qp4 --reference reports/table2_gpu_h200_n500/results.parquet
 
 Fewer warm-started interior-point iterations per control tick, or a cheaper
-factorization, make the loop faster (`benchmarks/profile_scan.py`); the issue asks that
-such a lever keep the verdicts. This runs `sweeps/table2.toml` at `--terrains` per
+factorization, make the loop faster (`benchmarks/profile_scan.py`); such a lever is only
+worth taking if it keeps the verdicts. This runs `sweeps/table2.toml` at `--terrains` per
 experiment, in one chunk that mixes both experiments, with the `wbc.WBCConfig` fields of
 `--variant` (as in profile_scan.py). It then pairs the rollouts
 with the reference results (same seed, so the same terrain ids) and prints the verdicts

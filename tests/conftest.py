@@ -1,4 +1,5 @@
-"""Shared test settings. Compiled functions live in module/session fixtures."""
+"""Shared test settings. Compiled functions live in fixtures that pytest keeps per module
+or for the whole run."""
 
 import os
 

@@ -1,6 +1,6 @@
 #!/bin/bash
 # Device call (a fresh machine; benchmarks/device/prepare.sh builds .whl_min): the Pallas
-# inverse Cholesky kernel (mjx_landing/cholinv.py) against XLA's Cholesky and triangular
+# inverse Cholesky kernel (mjx_landing/control/cholinv.py) against XLA's Cholesky and triangular
 # inverse on the QP's stacks, then the full loop at batch 16384 with and without it
 # (WBCConfig.qp_factor: auto, the default, is the kernel on a GPU; xla is the
 # baseline), with the physics alone, in one profile_scan run; then, if time is left, a

@@ -11,7 +11,9 @@ Files written by :func:`write_table2` into ``out_dir``:
 - ``table2.md``: title, run metadata, how to read, the wide Table II, the paired exact
   McNemar comparisons, the paper's Table II for reference, failure modes and metric medians;
 - ``success_vs_severity.png``: success ratio (CI error bars) per severity bin, one line per
-  variant, one panel per experiment.
+  variant, one panel per experiment;
+- ``report.html``: ``table2.md`` as one self-contained page (figures embedded, videos of
+  the folder linked; see :mod:`mjx_landing.analysis.html`).
 """
 
 from __future__ import annotations
@@ -29,7 +31,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from mjx_landing.analysis import stats  # noqa: E402
+from mjx_landing.analysis import html, stats  # noqa: E402
+from mjx_landing.config import files  # noqa: E402
 
 __all__ = [
     "DEFAULT_TITLE",
@@ -59,7 +62,12 @@ PAPER_TERRAIN: dict[str, str] = {
     "exp2": "critical variation: tile height 0-3 cm, tilt 0-5 deg about x and y",
 }
 
-_FILES = {"csv": "table2.csv", "md": "table2.md", "png": "success_vs_severity.png"}
+_FILES = {
+    "csv": "table2.csv",
+    "md": "table2.md",
+    "png": "success_vs_severity.png",
+    "html": "report.html",
+}
 
 # (column, header, scale) of the metric table in the Markdown report.
 _METRIC_DISPLAY: tuple[tuple[str, str, float, str], ...] = (
@@ -79,6 +87,7 @@ class ReportPaths(NamedTuple):
     csv: Path
     md: Path
     png: Path
+    html: Path
 
 
 # --------------------------------------------------------------------------- loading
@@ -230,7 +239,7 @@ def plot_success_vs_severity(
     path = Path(path)
     have = column in df.columns and pd.to_numeric(df[column], errors="coerce").notna().any()
     exps = (
-        sorted(df["experiment"].astype(str).unique(), key=stats._natural_key)
+        sorted(df["experiment"].astype(str).unique(), key=stats.natural_key)
         if "experiment" in df.columns
         else []
     )
@@ -245,7 +254,7 @@ def plot_success_vs_severity(
         curve["label"] = [
             stats.row_label(v, g) for v, g in zip(curve["variant"], curve["gains"], strict=True)
         ]
-        labels = stats._sort_groups(
+        labels = stats.sort_groups(
             curve[["variant", "gains", "label"]].drop_duplicates(), ["variant", "gains"]
         )["label"].tolist()
         colors = {lab: plt.cm.tab10(i % 10) for i, lab in enumerate(labels)}
@@ -315,21 +324,22 @@ def write_table2(
     meta: Mapping[str, object] | None = None,
     bins: int | Sequence[float] = 5,
 ) -> ReportPaths:
-    """Write ``table2.csv``, ``table2.md`` and ``success_vs_severity.png`` into ``out_dir``.
+    """Write ``table2.csv``, ``table2.md``, ``success_vs_severity.png`` and ``report.html``
+    into ``out_dir``.
 
     ``df``: results table (columns: see :mod:`mjx_landing.analysis.stats`; needs at least
     ``experiment``, ``variant``, ``gains``, ``success`` and ``terrain_id``; metric and
     ``severity`` columns are used when present). ``method``/``alpha``: CI of the cells.
     ``meta``: run metadata (seed, model, commit, ...) listed under the title. ``bins``:
     severity bins of the figure (see :func:`mjx_landing.analysis.stats.severity_curve`).
-    Returns the three paths.
+    Returns their paths.
     """
     stats.require_columns(
         df, ["experiment", "variant", "gains", "success", "terrain_id"], "write_table2"
     )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = ReportPaths(*(out / _FILES[k] for k in ("csv", "md", "png")))
+    paths = ReportPaths(*(out / _FILES[k] for k in ("csv", "md", "png", "html")))
 
     cells = stats.cell_table(df, method=method, alpha=alpha)
     cells.insert(
@@ -382,8 +392,9 @@ def write_table2(
         f"![success ratio vs severity]({paths.png.name})",
         "",
     ]
-    paths.md.write_text("\n".join(parts), encoding="utf-8")
     plot_success_vs_severity(df, paths.png, bins=bins, method=method, alpha=alpha, title=title)
+    files.write_text(paths.md, "\n".join(parts))
+    html.write_html(paths.md, paths.html)
     return paths
 
 

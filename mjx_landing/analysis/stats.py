@@ -50,6 +50,7 @@ from statsmodels.stats.contingency_tables import mcnemar as _sm_mcnemar
 from statsmodels.stats.multitest import multipletests as _sm_multipletests
 from statsmodels.stats.proportion import proportion_confint as _sm_proportion_confint
 
+from mjx_landing.config.variants import HAC_VARIANTS, NO_GAINS, VARIANTS
 from mjx_landing.errors import MjxLandingError
 
 __all__ = [
@@ -70,18 +71,18 @@ __all__ = [
     "paired",
     "proportion_ci",
     "require_columns",
+    "natural_key",
     "row_label",
+    "sort_groups",
     "severity_curve",
     "table2",
     "validate_results",
 ]
 
 #: Variants in the order of the paper's Table II.
-VARIANT_ORDER: tuple[str, ...] = ("FF", "HS", "FF+HAC", "HS+HAC")
+VARIANT_ORDER: tuple[str, ...] = VARIANTS
 #: Each HAC variant and the variant it adds HAC to (its non-HAC twin).
-HAC_TWIN: dict[str, str] = {"FF+HAC": "FF", "HS+HAC": "HS"}
-#: ``gains`` value of variants that run without HAC.
-NO_GAINS = "none"
+HAC_TWIN: dict[str, str] = {v: v.removesuffix("+HAC") for v in HAC_VARIANTS}
 #: Recognised ``failure_mode`` values.
 FAILURE_MODES: tuple[str, ...] = ("nan", "fell", "tilt", "body_contact", "not_still", "incomplete")
 #: Per-rollout metrics summarised (median) in :func:`cell_table`.
@@ -358,30 +359,31 @@ def paired(
 # --------------------------------------------------------------------------- tables
 
 
-def _natural_key(s: object) -> tuple:
+def natural_key(s: object) -> tuple:
+    """Sort key that orders embedded numbers by value (``exp2`` before ``exp10``)."""
     return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", str(s)))
 
 
 def _variant_rank(v: str) -> tuple:
     return (
-        (VARIANT_ORDER.index(v), ())
-        if v in VARIANT_ORDER
-        else (len(VARIANT_ORDER), _natural_key(v))
+        (VARIANT_ORDER.index(v), ()) if v in VARIANT_ORDER else (len(VARIANT_ORDER), natural_key(v))
     )
 
 
 def _gains_rank(g: str) -> tuple:
-    return (0, ()) if g == NO_GAINS else (1, _natural_key(g))
+    return (0, ()) if g == NO_GAINS else (1, natural_key(g))
 
 
 _RANKERS = {"variant": _variant_rank, "gains": _gains_rank}
 
 
-def _sort_groups(df: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
+def sort_groups(df: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
+    """Rows of ``df`` in report order over the columns ``by``: variants in Table II
+    order, gain sets after 'none', anything else in natural order."""
     if df.empty:
         return df
     cols = [df[c].tolist() for c in by]
-    rankers = [_RANKERS.get(c, _natural_key) for c in by]
+    rankers = [_RANKERS.get(c, natural_key) for c in by]
     keys = [tuple(f(col[i]) for f, col in zip(rankers, cols, strict=True)) for i in range(len(df))]
     order = sorted(range(len(df)), key=keys.__getitem__)
     return df.iloc[order].reset_index(drop=True)
@@ -443,7 +445,7 @@ def cell_table(
             out[f"median_{col}"] = med.to_numpy(dtype=float)
         else:
             out[f"median_{col}"] = np.nan
-    return _sort_groups(out, by)
+    return sort_groups(out, by)
 
 
 def table2(df: pd.DataFrame, method: str = "wilson", alpha: float = 0.05) -> pd.DataFrame:
@@ -457,8 +459,8 @@ def table2(df: pd.DataFrame, method: str = "wilson", alpha: float = 0.05) -> pd.
     require_columns(df, ["experiment", "variant", "gains", "success"], "table2")
     cells = cell_table(df, ("experiment", "variant", "gains"), method=method, alpha=alpha)
     cells["row"] = [row_label(v, g) for v, g in zip(cells["variant"], cells["gains"], strict=True)]
-    rows = _sort_groups(cells[["variant", "gains", "row"]].drop_duplicates(), ["variant", "gains"])
-    exps = sorted(cells["experiment"].unique(), key=_natural_key)
+    rows = sort_groups(cells[["variant", "gains", "row"]].drop_duplicates(), ["variant", "gains"])
+    exps = sorted(cells["experiment"].unique(), key=natural_key)
     wide = cells.pivot(index="row", columns="experiment", values="cell")
     wide = wide.reindex(index=rows["row"].tolist(), columns=exps).fillna("—")
     wide.index.name = "variant"
@@ -496,7 +498,7 @@ def comparisons(df: pd.DataFrame, on: str = "terrain_id") -> pd.DataFrame:
     require_columns(df, ["experiment", "variant", "gains", "success", on], "comparisons")
     d = normalize_results(df)
     rows = []
-    for exp in sorted(d["experiment"].unique(), key=_natural_key):
+    for exp in sorted(d["experiment"].unique(), key=natural_key):
         de = d[d["experiment"] == exp]
         vg = de[["variant", "gains"]].drop_duplicates()
         exp_rows = []
@@ -605,4 +607,4 @@ def severity_curve(
                 )
     cols = [*by, "bin", "bin_lo", "bin_hi", "bin_mid", "k", "n", "p", "lo", "hi"]
     out = pd.DataFrame(rows, columns=cols)
-    return _sort_groups(out, [*by, "bin"]) if not out.empty else out
+    return sort_groups(out, [*by, "bin"]) if not out.empty else out

@@ -1,4 +1,6 @@
 #!/bin/bash
+# One device call on an H100: the bench at batch 8192, 300 ticks, with the fast QP settings
+# (4 iterations, split), MJX's solver caps 4/4 against 8/8 (bench_h100_caps_ab_*).
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site .whl_min/*.whl >/dev/null 2>&1 || exit 1
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 MJX_LANDING_CACHE_DIR=
 F="import warp\|import mujoco_warp"

@@ -1,6 +1,7 @@
 #!/bin/bash
-# Session 8, call 2: the bench table with the fast QP settings (batch 8192, 16384) and
-# the default controller at 8192, one process each, same machine; MuJoCo C in each run.
+# One device call on an H100: the bench table with the fast QP settings (batch 8192, 16384)
+# and engine 1's default controller (5 iterations, unsplit) at 8192, one process each, same
+# machine; MuJoCo C in each run (bench_h100_qp_ab_*; 16384 did not fit in the call's time).
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site .whl_min/*.whl >/dev/null 2>&1 || exit 1
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 MJX_LANDING_CACHE_DIR=$PWD/.gpu_cache
 F="import warp\|import mujoco_warp"

@@ -1,8 +1,9 @@
 #!/bin/bash
-# Session 7, the one call: (1) the QP levers (block-split factorization + 4 iterations)
-# against the default controller, timed on the loop under WHILE command buffers, same
-# process; (2) Table II at 250 terrains per experiment with those levers, for the
-# verdicts against the N = 500 reference run (same seed: same terrains).
+# One device call on an H100: (1) the QP levers (block-split factorization + 4 iterations)
+# against engine 1's default controller (5 iterations), timed on the loop under WHILE command
+# buffers, same process (time_qp4split_while_cmdbuf_h100_8192.log); (2) Table II at 250 terrains
+# per experiment with those levers (reports/table2_gpu_h100_n250_qp4split), for the verdicts
+# against the N = 500 reference run (same seed: same terrains).
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site .whl_min/*.whl >/dev/null 2>&1 || exit 1
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 MJX_LANDING_CACHE_DIR=$PWD/.gpu_cache
 F="import warp\|import mujoco_warp"
