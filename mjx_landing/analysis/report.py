@@ -27,12 +27,12 @@ from typing import NamedTuple
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from mjx_landing.analysis import html, stats  # noqa: E402
+from mjx_landing.analysis import html, severity, stats  # noqa: E402
 from mjx_landing.config import files  # noqa: E402
+from mjx_landing.config import gains as gains_lib  # noqa: E402
 
 __all__ = [
     "DEFAULT_TITLE",
@@ -42,7 +42,6 @@ __all__ = [
     "ReportPaths",
     "load_results",
     "markdown_table",
-    "plot_success_vs_severity",
     "rebuild_report",
     "write_table2",
 ]
@@ -62,6 +61,7 @@ PAPER_TERRAIN: dict[str, str] = {
     "exp2": "critical variation: tile height 0-3 cm, tilt 0-5 deg about x and y",
 }
 
+_TILT_PNG = "tilt_vs_severity.png"
 _FILES = {
     "csv": "table2.csv",
     "md": "table2.md",
@@ -161,12 +161,6 @@ def _comparison_md(comp: pd.DataFrame) -> str:
     return markdown_table(show)
 
 
-def _ci_name(method: str, long: bool = False) -> str:
-    cp = ("Clopper-Pearson", "Clopper-Pearson exact")
-    names = {"wilson": ("Wilson", "Wilson score"), "clopper-pearson": cp, "beta": cp}
-    return names.get(method, (method, method))[int(long)]
-
-
 def _paper_md(method: str = "wilson", alpha: float = 0.05) -> str:
     exps = list(PAPER_TABLE2_PERCENT)
     rows = []
@@ -183,7 +177,7 @@ def _paper_md(method: str = "wilson", alpha: float = 0.05) -> str:
         *(f"- {e}: {PAPER_TERRAIN[e]}." for e in exps),
         "- The paper gives percentages only, without intervals or the HAC gain set used "
         "(Table I lists SG, LG and PG). For scale, with "
-        f"{PAPER_N_TERRAINS} terrains the {100 * (1 - alpha):g} % {_ci_name(method)} "
+        f"{PAPER_N_TERRAINS} terrains the {100 * (1 - alpha):g} % {severity.ci_name(method)} "
         f"interval is {_ci_text(5, method, alpha)} and {_ci_text(10, method, alpha)}.",
     ]
     return "\n".join(lines)
@@ -192,6 +186,64 @@ def _paper_md(method: str = "wilson", alpha: float = 0.05) -> str:
 def _ci_text(k: int, method: str, alpha: float) -> str:
     lo, hi = stats.proportion_ci(k, PAPER_N_TERRAINS, alpha, method)
     return f"[{lo:.2f}, {hi:.2f}] at {k}/{PAPER_N_TERRAINS}"
+
+
+def _gains_md(df: pd.DataFrame) -> str:
+    """The HAC gain sets of the results, with their values (z, roll, pitch)."""
+    names = [g for g in stats.sort_groups(df[["gains"]].drop_duplicates(), ["gains"])["gains"]
+             if g != stats.NO_GAINS]  # fmt: skip
+    rows = []
+    for name in names:
+        d = df[df["gains"] == name]
+        if set(gains_lib.GAIN_COLUMNS) <= set(d.columns):
+            g = gains_lib.GainSet.from_row(name, d.iloc[0])
+        elif name in gains_lib.GAIN_SETS:
+            g = gains_lib.GainSet.preset(name)
+        else:
+            continue
+        rows.append({"gain set": name, **{f"{n} (z, roll, pitch)": ", ".join(
+            f"{x:g}" for x in getattr(g, n)) for n in "mbk"}})  # fmt: skip
+    if not rows:
+        return ""
+    return (
+        "HAC gains of eq. (13), diagonals of M_d [kg, kg m^2], B_d [N s/m, N m s/rad] and "
+        "K_d [N/m, N m/rad]:\n\n" + markdown_table(pd.DataFrame(rows))
+    )
+
+
+_SETTING_LABELS = (
+    ("engine_version", "engine version"),
+    ("controller", "controller settings (differing from the defaults)"),
+    ("physics", "physics settings (differing from the defaults)"),
+    ("packages", "package versions"),
+)
+
+
+def _settings_md(df: pd.DataFrame, settings: Mapping[str, object] | None) -> str:
+    """What this run was: success criteria, gains, engine, controller, physics, versions."""
+    s = dict(settings or {})
+    parts = []
+    crit = s.pop("success_criteria", None)
+    if isinstance(crit, Mapping) and crit:
+        parts += [
+            "A rollout succeeds when it walks every planned step and none of these happens "
+            "(the first one that happens is its failure mode):",
+            "",
+            *(f"- `{k}`: {_md_escape(v)}" for k, v in crit.items()),
+            "",
+        ]
+    g = _gains_md(df)
+    if g:
+        parts += [g, ""]
+    for key, label in _SETTING_LABELS:
+        v = s.pop(key, None)
+        if v is None:
+            continue
+        if isinstance(v, Mapping):
+            v = ", ".join(f"{k} {x}" for k, x in v.items()) or "none"
+        parts.append(f"- {label}: {_md_escape(v)}")
+    parts += [f"- {_md_escape(k)}: {_md_escape(v)}" for k, v in s.items()]
+    return "\n".join(parts).strip()
 
 
 def _metrics_md(cells: pd.DataFrame) -> str:
@@ -220,97 +272,6 @@ def _failures_md(cells: pd.DataFrame) -> str:
 # --------------------------------------------------------------------------- figure
 
 
-def plot_success_vs_severity(
-    df: pd.DataFrame,
-    path: str | Path,
-    *,
-    bins: int | Sequence[float] = 5,
-    method: str = "wilson",
-    alpha: float = 0.05,
-    column: str = "severity",
-    title: str = "",
-) -> Path:
-    """Success ratio with CI error bars against severity bins; one panel per experiment.
-
-    One line per Table II row (variant + gain set); lines are shifted slightly along x so
-    error bars do not hide each other. Empty bins leave a gap in the line. Without a usable
-    ``column`` the figure says so instead of failing.
-    """
-    path = Path(path)
-    have = column in df.columns and pd.to_numeric(df[column], errors="coerce").notna().any()
-    exps = (
-        sorted(df["experiment"].astype(str).unique(), key=stats.natural_key)
-        if "experiment" in df.columns
-        else []
-    )
-    n_pan = max(1, len(exps))
-    fig, axes = plt.subplots(1, n_pan, figsize=(5.2 * n_pan, 4.2), squeeze=False, sharey=True)
-    axes = axes[0]
-    if not have or not exps:
-        axes[0].text(0.5, 0.5, f"no '{column}' values to plot", ha="center", va="center")
-        axes[0].set_axis_off()
-    else:
-        curve = stats.severity_curve(df, bins=bins, column=column, method=method, alpha=alpha)
-        curve["label"] = [
-            stats.row_label(v, g) for v, g in zip(curve["variant"], curve["gains"], strict=True)
-        ]
-        labels = stats.sort_groups(
-            curve[["variant", "gains", "label"]].drop_duplicates(), ["variant", "gains"]
-        )["label"].tolist()
-        colors = {lab: plt.cm.tab10(i % 10) for i, lab in enumerate(labels)}
-        for ax, exp in zip(axes, exps, strict=True):
-            ce = curve[curve["experiment"] == exp]  # empty bins (NaN) break the lines
-            width = float((ce["bin_hi"] - ce["bin_lo"]).median()) if not ce.empty else 1.0
-            present = [lab for lab in labels if ((ce["label"] == lab) & (ce["n"] > 0)).any()]
-            for j, lab in enumerate(present):
-                c = ce[ce["label"] == lab].sort_values("bin")
-                dx = (j - (len(present) - 1) / 2) * 0.06 * width
-                yerr = np.vstack([c["p"] - c["lo"], c["hi"] - c["p"]])
-                ax.errorbar(
-                    c["bin_mid"] + dx, c["p"], yerr=yerr, marker="o", ms=4, capsize=3,
-                    lw=1.4, color=colors[lab], label=lab,
-                )  # fmt: skip
-            n_roll = int(ce["n"].sum())
-            ax.set_title(f"{exp} ({n_roll} rollouts)")
-            ax.set_xlabel(f"terrain {column} (centre of equal-width bin)")
-            ax.set_ylim(-0.05, 1.14)
-            ax.set_yticks(np.linspace(0, 1, 6))
-            ax.grid(alpha=0.3)
-            if not ce.empty:
-                edges = np.unique(np.r_[ce["bin_lo"].to_numpy(), ce["bin_hi"].to_numpy()])
-                for e in edges:
-                    ax.axvline(e, color="0.85", lw=0.6, zorder=0)
-                # terrains per bin (the largest n over the variants of this experiment)
-                per_bin = ce.groupby("bin").agg(mid=("bin_mid", "first"), n=("n", "max"))
-                for mid, n in zip(per_bin["mid"], per_bin["n"], strict=True):
-                    if n == 0:
-                        continue
-                    ax.text(mid, 1.07, f"n={n}", ha="center", va="bottom", fontsize=7,
-                            color="0.35")  # fmt: skip
-        axes[0].set_ylabel(f"success ratio ({100 * (1 - alpha):g} % {_ci_name(method)} CI)")
-        handles, labs = [], []
-        for ax in axes:
-            for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
-                if lab not in labs:
-                    handles.append(h)
-                    labs.append(lab)
-        order = [labs.index(lab) for lab in labels if lab in labs]
-        fig.legend(
-            [handles[i] for i in order],
-            [labs[i] for i in order],
-            loc="lower center",
-            ncol=min(len(order), 6),
-            fontsize=8,
-            frameon=False,
-        )
-    fig.suptitle(title or "Success ratio vs terrain severity")
-    fig.tight_layout(rect=(0, 0.08 if have and exps else 0, 1, 1))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
-
-
 # --------------------------------------------------------------------------- report
 
 
@@ -323,6 +284,7 @@ def write_table2(
     title: str = DEFAULT_TITLE,
     meta: Mapping[str, object] | None = None,
     bins: int | Sequence[float] = 5,
+    settings: Mapping[str, object] | None = None,
 ) -> ReportPaths:
     """Write ``table2.csv``, ``table2.md``, ``success_vs_severity.png`` and ``report.html``
     into ``out_dir``.
@@ -332,7 +294,12 @@ def write_table2(
     ``severity`` columns are used when present). ``method``/``alpha``: CI of the cells.
     ``meta``: run metadata (seed, model, commit, ...) listed under the title. ``bins``:
     severity bins of the figure (see :func:`mjx_landing.analysis.stats.severity_curve`).
-    Returns their paths.
+    ``settings``: what the run was, for its "Settings" section: ``success_criteria``
+    (failure mode -> its definition), ``engine_version``, ``controller``, ``physics``,
+    ``packages`` (name -> version) and any other key: value. The gain sets and their
+    values come from the results themselves. A ``max_trunk_tilt_deg`` column adds
+    ``tilt_vs_severity.png`` (the criterion line from ``success_criteria_tilt_deg`` in
+    ``settings``, if given). Returns the paths.
     """
     stats.require_columns(
         df, ["experiment", "variant", "gains", "success", "terrain_id"], "write_table2"
@@ -341,6 +308,8 @@ def write_table2(
     out.mkdir(parents=True, exist_ok=True)
     paths = ReportPaths(*(out / _FILES[k] for k in ("csv", "md", "png", "html")))
 
+    settings = dict(settings or {})
+    tilt_limit_deg = settings.pop("success_criteria_tilt_deg", None)
     cells = stats.cell_table(df, method=method, alpha=alpha)
     cells.insert(
         3,
@@ -352,7 +321,7 @@ def write_table2(
     wide = stats.table2(df, method=method, alpha=alpha)
     comp = stats.comparisons(df)
     conf = f"{100 * (1 - alpha):g} %"
-    ci_name = _ci_name(method, long=True)
+    ci_name = severity.ci_name(method, long=True)
     parts = [f"# {title}", ""]
     if meta:
         parts += [f"- {_md_escape(k)}: {_md_escape(v)}" for k, v in meta.items()] + [""]
@@ -392,7 +361,25 @@ def write_table2(
         f"![success ratio vs severity]({paths.png.name})",
         "",
     ]
-    plot_success_vs_severity(df, paths.png, bins=bins, method=method, alpha=alpha, title=title)
+    tilt = severity.plot_tilt_vs_severity(
+        df, out / _TILT_PNG, limit_deg=tilt_limit_deg, title=title
+    )
+    if tilt is not None:
+        parts += [
+            "## Trunk tilt vs terrain severity",
+            "",
+            "The largest trunk tilt of each rollout; crosses failed. Rollouts above the "
+            "dashed line failed by `tilt`.",
+            "",
+            f"![largest trunk tilt vs severity]({tilt.name})",
+            "",
+        ]
+    settings_md = _settings_md(df, settings)
+    if settings_md:
+        parts += ["## Settings of this run", "", settings_md, ""]
+    severity.plot_success_vs_severity(
+        df, paths.png, bins=bins, method=method, alpha=alpha, title=title
+    )
     files.write_text(paths.md, "\n".join(parts))
     html.write_html(paths.md, paths.html)
     return paths
