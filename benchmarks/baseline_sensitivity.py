@@ -32,9 +32,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import pandas as pd  # noqa: E402
 
+from mjx_landing import campaign as sweep  # noqa: E402
 from mjx_landing.analysis import stats
-from mjx_landing.campaign import sweep
-from mjx_landing.cli import app as cli  # noqa: E402
+from mjx_landing.cli import common  # noqa: E402
 from mjx_landing.plant import terrain as terrain_lib  # noqa: E402
 
 
@@ -86,7 +86,7 @@ def main(argv=None) -> int:
     if any(s <= 0 for s in args.bandwidth) or any(f < 0 for f in args.severity):
         ap.error("--bandwidth factors must be > 0 and --severity factors >= 0 (0: flat)")
     spec = _spec(args, args.severity)  # validated before anything compiles
-    cli._enable_compile_cache()
+    common.enable_compile_cache()
     from mjx_landing.control import wbc
     from mjx_landing.sim import runner as experiment
 
@@ -100,7 +100,9 @@ def main(argv=None) -> int:
             foot_kp_rot=d.foot_kp_rot * s**2,
             foot_kd_rot=d.foot_kd_rot * s,
         )
-        runner = experiment.ChunkRunner(sweep.largest_chunk(spec), wcfg=wcfg)
+        runner = experiment.ChunkRunner(
+            sweep.largest_chunk(spec), wcfg=wcfg, experiments=spec.experiments
+        )
         t0 = time.perf_counter()
         df = sweep.run_sweep(spec, out / f"bw{s:g}", runner, meta={"wcfg": wcfg.__dict__})
         print(f"bandwidth x{s:g}: {len(df)} rollouts in {time.perf_counter() - t0:.0f} s")

@@ -92,7 +92,7 @@ def main(argv=None) -> int:
         return 0
 
     from benchmarks.profile_scan import parse_variant
-    from mjx_landing.campaign import sweep
+    from mjx_landing import campaign as sweep
     from mjx_landing.control import wbc
     from mjx_landing.sim import runner as experiment
 
@@ -100,7 +100,7 @@ def main(argv=None) -> int:
     spec = sweep.load_sweep("sweeps/table2.toml", overrides={"terrains": args.terrains})
     n = len(spec.experiments) * len(spec.configs()) * args.terrains
     spec = dataclasses.replace(spec, chunk_size=n, mix_experiments=True)
-    runner = experiment.ChunkRunner(n, wcfg=wcfg)
+    runner = experiment.ChunkRunner(n, wcfg=wcfg, experiments=spec.experiments)
     t0 = time.perf_counter()
     df = sweep.run_sweep(spec, args.out, runner)
     print(f"{len(df)} rollouts with {args.variant} in "

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjx_landing.cli import app as cli
+from mjx_landing import cli
 from mjx_landing.sim import bench
 
 WARP_QPOS_TOL = 1e-4
@@ -23,16 +23,16 @@ model)."""
 def test_rows_record_the_controller_and_physics_settings_that_differ_from_the_defaults():
     from mjx_landing.control import wbc
 
-    assert bench._non_default(None) == {}
-    assert bench._non_default(wbc.WBCConfig()) == {}
+    assert bench.controller_changes(None) == {}
+    assert bench.controller_changes(wbc.WBCConfig()) == {}
     exact = wbc.WBCConfig(qp_iterations=5, qp_split=False)  # engine version 1's defaults
-    assert bench._non_default(exact) == {"qp_iterations": 5, "qp_split": False}
+    assert bench.controller_changes(exact) == {"qp_iterations": 5, "qp_split": False}
     from mjx_landing.plant.model import HumanoidParams
 
-    assert bench._non_default_physics(None) == {}
-    assert bench._non_default_physics(HumanoidParams()) == {}
+    assert bench.physics_changes(None) == {}
+    assert bench.physics_changes(HumanoidParams()) == {}
     caps = HumanoidParams(solver_iterations=8, ls_iterations=8)
-    assert bench._non_default_physics(caps) == {"solver_iterations": 8, "ls_iterations": 8}
+    assert bench.physics_changes(caps) == {"solver_iterations": 8, "ls_iterations": 8}
 
 
 @pytest.mark.skipif(bench.warp_available(), reason="warp-lang is installed here")

@@ -7,7 +7,9 @@ import time
 
 import pytest
 
-from mjx_landing.cli import app as cli
+from mjx_landing import cli
+from mjx_landing.cli import common
+from mjx_landing.cli import sweep as cli_sweep
 
 
 def _run(argv, capsys):
@@ -34,9 +36,9 @@ def test_help_and_info(capsys):
         (["walk", "--steps", "-2"], "--steps must be >= 0"),
         (["walk", "--heel-angle", "40"], "0..18"),
         (["walk", "--backend", "gpu"], "unknown --backend"),
-        (["walk", "--hac", "--gains", "tiny"], "unknown gain set"),
+        (["walk", "--hac", "--gains", "tiny"], "--gains 'tiny' is neither a gain set"),
         (["table2", "--terrains", "0", "--out", "x"], "--terrains must be a positive"),
-        (["table2", "--terrains", "2", "--gains", "huge", "--out", "x"], "unknown gain set"),
+        (["table2", "--terrains", "2", "--gains", "huge", "--out", "x"], "'huge' is neither a"),
         (["sweep", "sweeps/nope.toml", "--out", "x"], "does not exist"),
         (["figures", "--out", "x", "--only", "fig9"], "unknown figure"),
         (["bench", "--batch", "0"], "positive"),
@@ -68,9 +70,9 @@ def test_malformed_config_and_gain_files(tmp_path, capsys):
 def test_out_folder_of_another_sweep_is_refused(tmp_path, capsys):
     out = tmp_path / "o"
     out.mkdir()
-    from mjx_landing.campaign import sweep
+    from mjx_landing.campaign import spec, store
 
-    record = {"format": sweep._FORMAT, "engine_version": sweep.ENGINE_VERSION}
+    record = {"format": store.FORMAT, "engine_version": spec.ENGINE_VERSION}
     record.update({"fingerprint": "0" * 16, "name": "other"})
     (out / "sweep.json").write_text(json.dumps(record))
     code, err = _run(["table2", "--terrains", "2", "--out", str(out)], capsys)
@@ -131,6 +133,7 @@ def test_table2_hands_its_settings_to_the_runner_and_heads_the_report_with_them(
     capsys.readouterr()
     assert seen["wcfg"].qp_iterations == 5
     assert (seen["params"].solver_iterations, seen["params"].ls_iterations) == (8, 3)
+    assert [e.name for e in seen["experiments"]] == ["exp1", "exp2"]  # terrains, overrides
     head = (out / "table2.md").read_text().split("## ")[0]
     assert "- controller: qp_iterations=5" in head
     assert "- physics: ls_iterations=3, solver_iterations=8" in head
@@ -141,24 +144,61 @@ def test_table2_hands_its_settings_to_the_runner_and_heads_the_report_with_them(
 def test_compile_cache_location(monkeypatch, tmp_path):
     """The persistent compile cache: the variable wins, empty turns it off, else XDG."""
     monkeypatch.setenv("MJX_LANDING_CACHE_DIR", str(tmp_path / "c"))
-    assert cli.compile_cache_dir() == str(tmp_path / "c")
+    assert common.compile_cache_dir() == str(tmp_path / "c")
     monkeypatch.setenv("MJX_LANDING_CACHE_DIR", "")
-    assert cli.compile_cache_dir() is None
+    assert common.compile_cache_dir() is None
     monkeypatch.delenv("MJX_LANDING_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
-    assert cli.compile_cache_dir() == str(tmp_path / "x" / "mjx-landing" / "xla")
+    assert common.compile_cache_dir() == str(tmp_path / "x" / "mjx-landing" / "xla")
 
 
 def test_a_new_chunk_size_restarts_a_folder_with_nothing_saved(tmp_path):
     """After the first chunk ran out of device memory, `--chunk-size` takes effect (no
     shard, no job order to keep); once a shard is saved the folder keeps its own."""
-    from mjx_landing.campaign import sweep
+    from mjx_landing import campaign
 
-    spec = sweep.load_sweep("table2", overrides={"terrains": 2, "chunk_size": 16})
+    spec = campaign.load_sweep("table2", overrides={"terrains": 2, "chunk_size": 16})
     out = tmp_path / "o"
-    sweep.prepare_sweep(spec, out)  # what a run writes before its first chunk
-    assert cli._chunking(spec, out, None, False, 1).chunk_size == 16
-    small = sweep.load_sweep("table2", overrides={"terrains": 2, "chunk_size": 4})
-    assert cli._chunking(small, out, 4, False, 1).chunk_size == 4
+    campaign.prepare_sweep(spec, out)  # what a run writes before its first chunk
+    assert cli_sweep.chunking(spec, out, None, False, 1).chunk_size == 16
+    small = campaign.load_sweep("table2", overrides={"terrains": 2, "chunk_size": 4})
+    assert cli_sweep.chunking(small, out, 4, False, 1).chunk_size == 4
     (out / "shards" / "chunk_00000.parquet").write_bytes(b"")  # a shard is saved
-    assert cli._chunking(small, out, 4, False, 1).chunk_size == 16
+    assert cli_sweep.chunking(small, out, 4, False, 1).chunk_size == 16
+
+
+def test_a_gain_file_becomes_an_inline_set_named_after_it(tmp_path, capsys):
+    """`table2 --gains FILE.toml`: the sweep's gain set is inline, named after the file's
+    stem, with the file's values (as `config.gains.gain_set_arg` reads them)."""
+    from mjx_landing import campaign
+    from mjx_landing.config.gains import gain_set_arg
+
+    path = tmp_path / "my_gains.toml"
+    path.write_text("[gains]\nb = [300.0, 4.0, 2.5]\nk = [1300.0, 10.0, 5.0]\n")
+    argv = ["table2", "--gains", str(path), "--terrains", "2", "--dry-run"]
+    assert cli.main([*argv, "--out", str(tmp_path / "o")]) == 0
+    assert "gains: my_gains;" in capsys.readouterr().out
+    g = gain_set_arg(str(path))
+    assert g.to_spec() == {
+        "name": "my_gains", "m": [6.0, 0.11, 0.12], "b": [300.0, 4.0, 2.5],
+        "k": [1300.0, 10.0, 5.0],
+    }  # fmt: skip
+    spec = campaign.load_sweep("table2", overrides={"gains": [g.to_spec()], "terrains": 2})
+    assert spec.gains == (g,) and spec.gains[0].inline
+    assert campaign.load_sweep("table2").gains[0].to_spec() == "proposed"
+
+
+def test_every_command_has_help_with_its_defaults(capsys):
+    """The commands in their order; each subcommand's help states its defaults."""
+    names = ["info", "walk", "table2", "sweep", "figures", "bench", "report", "doe", "tune"]
+    listed = cli.build_parser().format_help()
+    at = [listed.index(f"\n    {n} ") for n in names]
+    assert at == sorted(at)
+    for name in names:
+        with pytest.raises(SystemExit) as e:
+            cli.main([name, "--help"])
+        assert e.value.code == 0
+        text = capsys.readouterr().out
+        assert text.startswith(f"usage: mjx-landing {name}")
+        if name in ("walk", "table2", "bench"):
+            assert "(default:" in text, name

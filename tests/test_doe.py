@@ -16,9 +16,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mjx_landing.campaign import sweep
-from mjx_landing.cli import app as cli
-from mjx_landing.config.gains import GAIN_SETS, make_gains
+from mjx_landing import campaign, cli
+from mjx_landing.cli import doe as doe_cli
+from mjx_landing.config.gains import GAIN_COLUMNS, GAIN_KEYS, GAIN_SETS, make_gains, read_gain_file
 from mjx_landing.errors import InvalidConfig
 from mjx_landing.tuning import doe
 
@@ -40,6 +40,20 @@ def cfg() -> doe.DoeConfig:
     return doe.config_from_dict(small_config(), source="test")
 
 
+def job_gains(jobs: pd.DataFrame) -> pd.DataFrame:
+    """Gains m1..k3 of the jobs: the float columns GAIN_COLUMNS, or the JSON-list columns
+    gains_m, gains_b, gains_k of job tables without them."""
+    if all(c in jobs.columns for c in GAIN_COLUMNS):
+        pairs = zip(GAIN_KEYS, GAIN_COLUMNS, strict=True)
+        return pd.DataFrame({k: jobs[c].to_numpy(float) for k, c in pairs})
+    cols = {}
+    for n in "mbk":
+        vals = np.array([json.loads(s) for s in jobs[f"gains_{n}"]], float)
+        for i in range(3):
+            cols[f"{n}{i + 1}"] = vals[:, i]
+    return pd.DataFrame(cols)
+
+
 class Fake:
     """A fake run_chunk: records job ids per call, raises on call ``fail_on``."""
 
@@ -52,12 +66,7 @@ class Fake:
         if self.fail_on is not None and len(self.calls) == self.fail_on:
             raise RuntimeError("simulated crash")
         self.calls.append(jobs["job"].tolist())
-        cols = {}
-        for n in "mbk":
-            vals = np.array([json.loads(s) for s in jobs[f"gains_{n}"]], float)
-            for i in range(3):
-                cols[f"{n}{i + 1}"] = vals[:, i]
-        g = pd.DataFrame(cols)
+        g = job_gains(jobs)
         x = doe.gains_to_coded(self.cfg, g)
         d2 = ((x - X_STAR) ** 2).sum(axis=1)
         rows = []
@@ -107,7 +116,7 @@ def resumed(cfg, tmp_path_factory):
 def test_no_jax_import_and_dry_run(tmp_path):
     code = (
         "import argparse, sys\n"
-        "from mjx_landing.tuning import doe\n"
+        "from mjx_landing.cli import doe\n"
         "p = argparse.ArgumentParser(); sub = p.add_subparsers(dest='command')\n"
         "doe.add_parser(sub)\n"
         f"a = p.parse_args(['doe', '--design', 'ccd', '--terrains', '3', '--out', "
@@ -130,6 +139,7 @@ def test_default_config_spans_table1():
         assert (f.lo, f.hi) == (min(vals), max(vals))
     assert dict(c.fixed) == {f"m{i + 1}": GAIN_SETS["proposed"]["m"][i] for i in range(3)}
     assert (c.terrain, c.variant) == ("exp2", "HS+HAC")
+    assert doe.default_config().is_file() and doe.load_config(doe.default_config()) == c
 
 
 # --------------------------------------------------------------------------- designs
@@ -197,7 +207,7 @@ def test_chunk_size_fills_the_batch_with_whole_terrains():
 
 def test_design_spec_pairs_terrains(cfg):
     spec = doe.design_spec(cfg, doe.make_design(cfg, "lhs", 5), terrains=3, seed=2, batch=8)
-    jobs = sweep.expand(spec)
+    jobs = campaign.expand(spec)
     assert len(jobs) == 15 and set(jobs["gains"]) == {f"p00{i}" for i in range(5)}
     assert (jobs["variant"] == "HS+HAC").all() and (jobs["terrain"] == "exp2").all()
     per_terrain = jobs.groupby("terrain_id")["gains"].nunique()
@@ -235,6 +245,25 @@ def test_doe_parquet_columns(resumed, cfg):
     np.testing.assert_allclose(df["b2"], GAIN_SETS["proposed"]["b"][1])
 
 
+def test_design_results_reads_either_gain_format(resumed, cfg):
+    """Gains as nine float columns (GAIN_COLUMNS) or as the JSON lists gains_m/b/k."""
+    out, res, *_ = resumed
+    raw = pd.read_parquet(out / "design" / "results.parquet")
+    g = job_gains(raw)
+    floats = raw.drop(columns=[c for c in ("gains_m", "gains_b", "gains_k") if c in raw])
+    pairs = zip(GAIN_KEYS, GAIN_COLUMNS, strict=True)
+    floats = floats.assign(**{c: g[k].to_numpy() for k, c in pairs})
+    lists = raw.drop(columns=[c for c in GAIN_COLUMNS if c in raw])
+    for n in "mbk":
+        triples = g[[f"{n}{i}" for i in (1, 2, 3)]].to_numpy().tolist()
+        lists[f"gains_{n}"] = [json.dumps(t) for t in triples]
+    a = doe.design_results(floats, cfg, res.coded)
+    b = doe.design_results(lists, cfg, res.coded)
+    cols = ["point", "trial", *GAIN_KEYS, "x_b1", "x_b3", "x_k1"]
+    pd.testing.assert_frame_equal(a[cols], b[cols])
+    pd.testing.assert_frame_equal(a[cols], res.results[cols])
+
+
 def test_recommendation_moves_toward_known_optimum(resumed):
     _, res, *_ = resumed
     rec = res.recommendation
@@ -252,12 +281,13 @@ def test_best_gains_toml_loads_like_table2_gains(resumed, tmp_path, capsys):
     path = out / "best_gains.toml"
     data = tomllib.loads(path.read_text())
     assert set(data) == {"gains"} and set(data["gains"]) == {"m", "b", "k"}
-    g = make_gains(cli._gains_arg(str(path)))
+    gain_set = read_gain_file(path)  # what `table2 --gains FILE.toml` reads
+    g = make_gains(gain_set)
     rec = res.recommendation.gains
     np.testing.assert_allclose(g.b, [rec["b1"], rec["b2"], rec["b3"]])
     np.testing.assert_allclose(g.k, [rec["k1"], rec["k2"], rec["k3"]])
-    gains = cli._gains_for_sweep(str(path))
-    spec = sweep.load_sweep("table2", overrides={"gains": gains, "terrains": 2})
+    gains = [gain_set.to_spec()]
+    spec = campaign.load_sweep("table2", overrides={"gains": gains, "terrains": 2})
     assert spec.gains[0].name == "best_gains" and spec.gains[0].b == tuple(g.b)
     rc = cli.main(
         ["table2", "--gains", str(path), "--terrains", "2", "--out", str(tmp_path / "t2"),
@@ -378,7 +408,7 @@ def test_design_errors(cfg):
 def parse(argv):
     p = argparse.ArgumentParser()
     sub = p.add_subparsers(dest="command")
-    doe.add_parser(sub)
+    doe_cli.add_parser(sub)
     return p.parse_args(["doe", *argv])
 
 
@@ -397,10 +427,10 @@ def test_cli_errors(tmp_path):
         (["--points", "8", "--confirm-terrains", "-1"], "--confirm-terrains"),
     ):
         with pytest.raises(InvalidConfig, match=match) as e:
-            doe.cmd_doe(parse([*base, *argv]))
+            doe_cli.cmd_doe(parse([*base, *argv]))
         one_sentence(e)
     assert not (tmp_path / "o").exists()
     f = tmp_path / "file"
     f.write_text("")
     with pytest.raises(InvalidConfig, match="not a directory"):
-        doe.cmd_doe(parse(["--points", "8", "--out", str(f)]))
+        doe_cli.cmd_doe(parse(["--points", "8", "--out", str(f)]))

@@ -21,6 +21,7 @@ LAYERS = {
     "sim": 4,
     "campaign": 5,
     "paper": 6,
+    "replay": 6,
     "tuning": 7,
     "cli": 8,
     "__init__": 9,

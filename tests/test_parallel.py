@@ -25,7 +25,8 @@ import pandas as pd
 import pytest
 from test_sweep import fake_metrics  # the same deterministic fake results
 
-from mjx_landing.campaign import sweep
+from mjx_landing import campaign
+from mjx_landing.errors import InvalidConfig
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -171,17 +172,17 @@ REAL_CODE = textwrap.dedent(
     import json, time
     import jax
     from mjx_landing.sim import runner as experiment
-    from mjx_landing.campaign import sweep
-    spec = sweep.SweepSpec.from_dict({
+    from mjx_landing import campaign
+    spec = campaign.SweepSpec.from_dict({
         "name": "par", "seed": 1, "terrains": 2, "steps": 1, "chunk_size": 4,
         "experiments": [{"name": "e", "terrain": "exp2",
                          "overrides": {"first_footstep": 1, "n_footsteps": 1}}],
         "variants": ["FF", "HS"]})
-    jobs = sweep.expand(spec)
+    jobs = campaign.expand(spec)
     out = {}
     for nd in (4, 1):
         t0 = time.perf_counter()
-        r = experiment.ChunkRunner(4, devices=nd, verbose=False,
+        r = experiment.ChunkRunner(4, devices=nd, verbose=False, experiments=spec.experiments,
                                    gait_overrides={"t_init": 0.6, "t_final": 0.8})
         out[nd] = r(jobs).to_dict(orient="list")
         out[f"{nd}_s"] = time.perf_counter() - t0
@@ -231,7 +232,7 @@ WORKER_CODE = textwrap.dedent(
     sys.path.insert(0, {tests!r})
     from test_parallel import fake_metrics
     import mjx_landing.sim
-    from mjx_landing.cli import app as cli
+    import mjx_landing.cli as cli
     from mjx_landing.campaign import workers as parallel
 
     pid = int(sys.argv[sys.argv.index("--process-id") + 1])
@@ -313,13 +314,13 @@ def _calls(path: Path) -> list[dict]:
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory) -> pd.DataFrame:
-    spec = sweep.SweepSpec.from_dict(SPEC, source="test")
-    return sweep.run_sweep(spec, tmp_path_factory.mktemp("ref"), fake_metrics, progress=False)
+    spec = campaign.SweepSpec.from_dict(SPEC, source="test")
+    return campaign.run_sweep(spec, tmp_path_factory.mktemp("ref"), fake_metrics, progress=False)
 
 
 def test_independent_workers_finalize_when_every_chunk_is_there(reference, tmp_path):
-    spec = sweep.SweepSpec.from_dict(SPEC, source="test")
-    assert sweep.worker_chunks(6, 1, 2) == [1, 3, 5]
+    spec = campaign.SweepSpec.from_dict(SPEC, source="test")
+    assert campaign.worker_chunks(6, 1, 2) == [1, 3, 5]
     seen: list[int] = []
 
     def run(jobs):
@@ -327,16 +328,16 @@ def test_independent_workers_finalize_when_every_chunk_is_there(reference, tmp_p
         return fake_metrics(jobs)
 
     kw = dict(progress=False, num_processes=2)
-    assert sweep.run_sweep(spec, tmp_path, run, process_id=0, **kw) is None
-    assert seen == [0, 2, 4] and sweep.missing_chunks(tmp_path) == [1, 3, 5]
+    assert campaign.run_sweep(spec, tmp_path, run, process_id=0, **kw) is None
+    assert seen == [0, 2, 4] and campaign.missing_chunks(tmp_path) == [1, 3, 5]
     assert not (tmp_path / "results.parquet").exists()
-    df = sweep.run_sweep(spec, tmp_path, run, process_id=1, **kw)  # the last one finalizes
+    df = campaign.run_sweep(spec, tmp_path, run, process_id=1, **kw)  # the last one finalizes
     assert seen == [0, 2, 4, 1, 3, 5]
     pd.testing.assert_frame_equal(df, reference)
-    assert sweep.run_sweep(spec, tmp_path, run, process_id=0, **kw) is not None  # resumes
+    assert campaign.run_sweep(spec, tmp_path, run, process_id=0, **kw) is not None  # resumes
     assert seen == [0, 2, 4, 1, 3, 5]
-    with pytest.raises(sweep.InvalidConfig, match="process_id"):
-        sweep.run_sweep(spec, tmp_path, run, process_id=2, **kw)
+    with pytest.raises(InvalidConfig, match="process_id"):
+        campaign.run_sweep(spec, tmp_path, run, process_id=2, **kw)
 
 
 def test_two_worker_cluster_equals_one_process_and_survives_a_killed_worker(reference, tmp_path):
@@ -352,13 +353,13 @@ def test_two_worker_cluster_equals_one_process_and_survives_a_killed_worker(refe
     assert rcs == [1, 1], outs
     assert all("failed on 1 of 2 worker(s)" in err for _, err in outs), outs
     assert sorted(c["chunk"] for c in _calls(calls)) == [0, 1, 2, 4]
-    assert sweep.missing_chunks(out) == [3, 5]
+    assert campaign.missing_chunks(out) == [3, 5]
     assert not (out / "results.parquet").exists()
 
     # 2. Worker 1 is killed (SIGKILL) in its first chunk: jax.distributed stops worker 0.
     rcs, outs = _cluster(spec_file, out, calls, crash="1:0:kill")
     assert rcs[1] == -9 and rcs[0] != 0, (rcs, outs)
-    assert sweep.missing_chunks(out) == [3, 5]
+    assert campaign.missing_chunks(out) == [3, 5]
 
     # 3. The same commands again complete the sweep, computing only what was missing.
     rcs, outs = _cluster(spec_file, out, calls)
@@ -374,7 +375,7 @@ def test_two_worker_cluster_equals_one_process_and_survives_a_killed_worker(refe
 
 
 def test_cluster_flags_are_checked_before_anything_runs(tmp_path, capsys):
-    from mjx_landing.cli import app as cli
+    from mjx_landing import cli
 
     for argv, words in [
         (["--num-processes", "0"], "--num-processes must be"),

@@ -8,36 +8,23 @@ compiled function, at several steps, along a random direction and the gradient's
 vmapped call (every row its own theta); a rollout started from a diverged state rides
 along to check the masking. Error = |FD - grad.u| / |grad|.
 
-Measured on the helper's branch (before main's contact-list change of the tick), window A
-(J = 5.17): random 184, 0.15, 0.33 and gradient 183, 0.019, 0.068 at h = 1e-3, 1e-4,
-3e-5; it passed. Measured on this branch (main e0cc9b1 + tune, CPU, jax 0.10.2), float32,
-it FAILS the random-direction assertion (0.37 > 0.25):
-
-    window A (J = 5.227, |grad| = 19.5)   h = 1e-3   1e-4    3e-5
-      random   (grad.u = -13.30)   FD      -33.0     -5.06   -20.6     error 1.01  0.42  0.37
-      gradient (grad.u = +19.51)   FD      +29.1     +108.8  +19.43    error 0.49  4.58  0.004
-    window B (J = 6.143, |grad| = 1.54)
-      random   (grad.u = -1.029)   FD      -0.776    -0.837  -0.874    error 0.16  0.12  0.10
-      gradient (grad.u = +1.539)   FD      +1.096    +0.711  +1.486    error 0.29  0.54  0.034
-
-How noisy: in window A, J(+h) - J(-h) is dominated by the ZMP term, which jumps by 4-6.5
-(unweighted, i.e. 0.04-0.065 in J) at h = 1e-3 and, along the gradient, 1e-4: contact
-events (a corner sphere touching down a physics step earlier) that the pathwise gradient
-does not see. At 3e-5 the random direction's difference (1.2e-3 in J) is still off by
-~4e-4, some 1e-4 of J: float32 round-off amplified over 40 stiff ticks. So in float32
-there is no clean band of steps for window A; the one agreement (0.4 % along the
-gradient at 3e-5) is not matched along the random direction. Window B (in contact, no
-touchdown inside) agrees to 10-16 % along the random direction at every step, 3.4 % along
-the gradient at 3e-5. No smoothing is applied for the check (the tuner averages over
-terrains and caps per-rollout gradient norms at the median, masked_mean_grad).
-
 float64 (test_gradient_matches_central_differences_float64, jax_enable_x64 in a
 subprocess; same windows and problem, the prefix also in float64; steps 1e-5, 1e-6, 1e-7;
-tolerance 1e-2 of |grad|, set before the run). First run, with the QP's default
-frozen-step derivative: it FAILED, and showed why. The finite
-differences are clean now: at 1e-6 and 1e-7 they agree to 6 digits in both windows (only
-window A's 1e-5 straddles a contact event: ZMP term jumps by 1.36), so J is smooth there
-and FD is its derivative. The gradient is off by 15-30 %, in both windows:
+tolerance 1e-2 of |grad|, fixed before any measurement) passes, with the controller's QP
+differentiated through its unrolled iterations (`WBCConfig(qp_unrolled_gradient=True)`,
+`qp.Settings.unrolled_gradient`, which `build_problem` uses; the simulated values are the
+same). Error at h = 1e-5, 1e-6, 1e-7 (CPU, jax 0.10.2):
+
+    A random     34.6 (a contact event within 1e-5)   3.6e-7   3.2e-6
+    A gradient   34.6                                 1.7e-7   1.1e-7
+    B random     0.0044                               2.3e-7   6.9e-7
+    B gradient   0.0138                               5.9e-8   1.4e-6
+
+With qp.py's default frozen-step derivative (stop_gradient on the interior-point step
+lengths, centring sigma, rho and the barrier floor) the float64 check fails, and shows
+why: the finite differences are clean (at 1e-6 and 1e-7 they agree to 6 digits in both
+windows; only window A's 1e-5 straddles a contact event, the ZMP term jumping by 1.36), so
+J is smooth there and FD is its derivative, while the gradient is off by 15-30 %:
 
     float64                     grad.u    FD 1e-5   FD 1e-6    FD 1e-7    error 1e-5  1e-6   1e-7
     A (J = 5.1565, |grad| = 15.80)
@@ -47,45 +34,44 @@ and FD is its derivative. The gradient is off by 15-30 %, in both windows:
       random                   -1.0261   -0.74869  -0.743792  -0.743793       0.181  0.184  0.184
       gradient                 +1.5347   +1.11603  +1.100830  +1.100830       0.273  0.283  0.283
 
-The cause is qp.py's stop_gradient on the interior-point step lengths, centring sigma,
-rho and the barrier floor: with those removed (a diagnostic run, qp.lax.stop_gradient
-patched to the identity, not committed) the same check gives 3.6e-7 / 3.2e-6 (A random,
-1e-6 / 1e-7), 1.7e-7 / 1.1e-7 (A gradient), 2.3e-7 / 6.9e-7 (B random), 5.9e-8 / 1.4e-6
-(B gradient): the rest of the chain (MJX physics with
-its one-iteration solver, the controller, HAC, the loss) differentiates exactly. Most of
-it is the step lengths: with only those three stop_gradients removed (sigma, rho and the
-floor kept) it is 0.014 (A random), 0.020 (A gradient), 0.0018 and 0.0012 (B). The
-frozen-step derivative is the implicit-function derivative only at convergence; the
-controller runs 5 warm-started iterations a tick, so it is not converged, and over 40
-ticks the missing terms add up to 15-30 % of the directional derivative. Float32's
-window B (grad.u -1.029 against FD -0.78..-0.87) is most likely this error too, not
-noise. Times (2 CPU cores, nice 10, little else running): setup 75 s prefix + 233 s
-gradient compile, the two calls 5.4 s and 5.2 s, 324 s in all.
+Without any of those stop_gradients the errors are those of the unrolled derivative
+above: the rest of the chain (MJX physics with its one-iteration solver, the controller,
+HAC, the loss) differentiates exactly. Most of the error is the step lengths': without
+only those three stop_gradients (sigma, rho and the floor kept) it is 0.014 (A random),
+0.020 (A gradient), 0.0018 and 0.0012 (B). The frozen-step derivative is the
+implicit-function derivative only at convergence; the controller runs 5 warm-started
+iterations a tick, so it is not converged, and over 40 ticks the missing terms add up to
+15-30 % of the directional derivative.
 
-The fix: `tune.build_problem` now runs the controller with
-`WBCConfig(qp_unrolled_gradient=True)` (`qp.Settings.unrolled_gradient`: no stop_gradient
-in the solver, the exact derivative of the unrolled iterations; the values are the same).
-With it the float64 check PASSES, at the tolerance set before the first run
-(|FD - grad.u| / |grad| at h = 1e-5, 1e-6, 1e-7; 480 s on 2 shared cores):
+float32 (test_gradient_matches_central_differences) fails along the gradient in window
+A: grad.u = +25.24, FD +29.15, -55.49, -31.97 at h = 1e-3, 1e-4, 3e-5, errors 0.155, 3.2,
+2.3 (tolerance 0.05); the random direction is within its 0.25. In float32 the central
+differences themselves are the noisy side: their sign flips between steps. With the
+frozen-step QP derivative the float32 numbers were
 
-    A random     34.6 (a contact event within 1e-5)   3.6e-7   3.2e-6
-    A gradient   34.6                                 1.7e-7   1.1e-7
-    B random     0.0044                               2.3e-7   6.9e-7
-    B gradient   0.0138                               5.9e-8   1.4e-6
+    window A (J = 5.227, |grad| = 19.5)   h = 1e-3   1e-4    3e-5
+      random   (grad.u = -13.30)   FD      -33.0     -5.06   -20.6     error 1.01  0.42  0.37
+      gradient (grad.u = +19.51)   FD      +29.1     +108.8  +19.43    error 0.49  4.58  0.004
+    window B (J = 6.143, |grad| = 1.54)
+      random   (grad.u = -1.029)   FD      -0.776    -0.837  -0.874    error 0.16  0.12  0.10
+      gradient (grad.u = +1.539)   FD      +1.096    +0.711  +1.486    error 0.29  0.54  0.034
 
-The float32 check rerun with the fix (session 6, CPU, 331 s) still FAILS, now along the
-gradient: window A, grad.u = +25.24, FD +29.15, -55.49, -31.97 at h = 1e-3, 1e-4, 3e-5,
-errors 0.155, 3.2, 2.3 (tolerance 0.05); the random direction passes (< 0.25). In float32
-the central differences themselves are the noisy side: their sign flips between steps
-(impacts inside the step at 1e-3 and 1e-4, round-off amplified over 40 stiff ticks at
-3e-5), while the same derivative in float64 matches clean FD to 1e-7. The test is kept,
-marked xfail (not strict), so a float32 gradient that starts agreeing shows as XPASS.
+and show where the noise comes from: in window A, J(+h) - J(-h) is dominated by the ZMP
+term, which jumps by 4-6.5 (unweighted, i.e. 0.04-0.065 in J) at h = 1e-3 and, along the
+gradient, 1e-4: contact events (a corner sphere touching down a physics step earlier)
+that the pathwise gradient does not see. At 3e-5 the random direction's difference
+(1.2e-3 in J) is still off by ~4e-4, some 1e-4 of J: float32 round-off amplified over 40
+stiff ticks. So in float32 there is no clean band of steps for window A. Window B (in
+contact, no touchdown inside) agrees to 10-16 % along the random direction at every step.
+No smoothing is applied for the check (the tuner averages over terrains and caps
+per-rollout gradient norms at the median, masked_mean_grad). The float32 test is marked
+xfail (not strict), so a float32 gradient that starts agreeing shows as XPASS.
 
-Run time here, under a concurrent CPU job (nice 15): setup 610 s (window-start prefix
-with its forward compile ~6 min, the gradient compile 4 min), the two calls 154 s; the
-helper measured 379 s and 12 s on 2 otherwise idle cores. The compile of one tick's
-gradient does not shrink with a shorter window or fewer rows (scan and vmap), so no
-version of this check fits CI's budget (~200 s): it stays opt-in.
+Cost on 2 CPU cores: float32, the window-start prefix with its forward compile and the
+gradient compile (~4 min) take 379 s and the two calls 12 s on otherwise idle cores (610
+s and 154 s beside a concurrent CPU job); float64 takes ~480 s in all. The compile of one
+tick's gradient does not shrink with a shorter window or fewer rows (scan and vmap), so
+no version of this check fits CI's budget (~200 s): it stays opt-in.
 """
 
 from __future__ import annotations
@@ -103,7 +89,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjx_landing.cli import app as cli
+from mjx_landing import campaign, cli
+from mjx_landing.cli import tune as cli_tune
 from mjx_landing.config import gains
 from mjx_landing.errors import InvalidConfig
 from mjx_landing.tuning import grad as tune
@@ -114,7 +101,7 @@ from mjx_landing.tuning import grad as tune
 def _args(tmp_path, *extra):
     parser = argparse.ArgumentParser()
     sub = parser.add_subparsers()
-    tune.add_parser(sub)
+    cli_tune.add_parser(sub)
     return parser.parse_args(["tune", "--out", str(tmp_path / "out"), *extra])
 
 
@@ -137,13 +124,15 @@ def _args(tmp_path, *extra):
 )
 def test_bad_arguments_raise_one_sentence(tmp_path, extra, words):
     with pytest.raises(InvalidConfig, match=words) as e:
-        tune.config_from_args(_args(tmp_path, *extra))
+        cli_tune.config_from_args(_args(tmp_path, *extra))
     assert "\n" not in str(e.value)
 
 
 def test_defaults_and_cli_error_path(tmp_path, capsys):
-    cfg = tune.config_from_args(_args(tmp_path))
+    cfg = cli_tune.config_from_args(_args(tmp_path))
     assert cfg.terrain == "exp2" and cfg.landings == (3,)  # exp2's first tile landing
+    assert cfg == tune.make_config(out=str(tmp_path / "out"))  # the same from plain values
+    assert cfg.init_gains == gains.GainSet.preset("proposed")
     assert cfg.holdout == cfg.terrains and cfg.holdout_seed == cfg.seed + 1
     assert cfg.param_names == ("b1", "b2", "b3", "k1", "k2", "k3")
     # Through the CLI's error handling: one line on stderr, exit status 2, before JAX.
@@ -162,15 +151,22 @@ def test_defaults_and_cli_error_path(tmp_path, capsys):
 
 def test_tuned_gains_toml_round_trips_through_table2_loader(tmp_path):
     g = {"m": [6.0, 0.11, 0.12], "b": [310.5, 4.0, 2.5], "k": [1200.0, 12.5, 5.0]}
-    p = tune.write_gains_toml(tmp_path / "tuned_gains.toml", g, "a comment\nover two lines")
-    assert tune.load_gains_file(p) == g
-    # What `table2 --gains FILE.toml` does with it.
-    spec = cli._gains_for_sweep(str(p))
-    assert spec[0]["b"] == g["b"] and spec[0]["k"] == g["k"] and spec[0]["m"] == g["m"]
+    cfg = cli_tune.config_from_args(_args(tmp_path))
+    tuned = tune.tuned_gain_set({"tuned_gains": g})
+    best = {"iteration": 3, "loss": 1.5}
+    p = tune.write_tuned_gains(tmp_path / "tuned_gains.toml", tuned, cfg, best)
+    assert p.read_text().startswith("# tuned by mjx-landing tune --method grad")
+    assert tune.gain_lists(gains.read_gain_file(p)) == g
+    # What `table2 --gains FILE.toml` does with it: the file's gain set in the sweep.
+    spec = campaign.load_sweep(
+        "table2", overrides={"gains": [gains.gain_set_arg(str(p), "--gains").to_spec()]}
+    )
+    (got,) = spec.gains
+    assert list(got.b) == g["b"] and list(got.k) == g["k"] and list(got.m) == g["m"]
     bad = tmp_path / "bad.toml"
     bad.write_text("[gains]\nb = [1.0, 2.0]\n")
     with pytest.raises(InvalidConfig, match="3 numbers"):
-        tune.load_gains_file(bad)
+        gains.read_gain_file(bad)
 
 
 def _fake_problem(f, grad):
@@ -219,7 +215,7 @@ def test_smoothing_estimators_on_a_quadratic_and_a_jump():
 def test_log_parameterization_and_masking():
     import jax.numpy as jnp
 
-    base = tune._gains_dict(gains.make_gains("proposed"))
+    base = gains.GainSet.preset("proposed")
     names = tune.BK_NAMES + tune.M_NAMES
     theta = np.linspace(-30.0, 3.0, len(names))  # far negative: still positive gains
     g = tune.theta_to_gains(jnp.asarray(theta, jnp.float32), base, names)
@@ -254,8 +250,8 @@ def _quadratic_with_a_jump(c, jump_at, calls):
 
 
 def test_optimize_rejects_steps_that_raise_the_loss(tmp_path):
-    cfg = tune.config_from_args(_args(tmp_path, "--iterations", "12", "--lr", "0.4"))
-    base = tune._gains_dict(gains.make_gains("proposed"))
+    cfg = cli_tune.config_from_args(_args(tmp_path, "--iterations", "12", "--lr", "0.4"))
+    base = cfg.init_gains
     c = np.array([0.3, -0.2, 0.1, 0.0, 0.05, -0.1])  # the smooth part's minimum
     calls = []
     history, scan, best = tune.optimize(
@@ -290,10 +286,12 @@ def test_optimize_rejects_steps_that_raise_the_loss(tmp_path):
 
 def test_holdout_spec_uses_inline_gain_sets(tmp_path):
     comp = tmp_path / "proposed.toml"  # a stem that is a reserved gain-set name
-    tune.write_gains_toml(comp, tune._gains_dict(gains.make_gains("large")))
-    cfg = tune.config_from_args(_args(tmp_path, "--compare", str(comp), "--holdout", "3"))
-    spec = tune.holdout_spec(cfg, tune._gains_dict(gains.make_gains("small")))
+    gains.write_gain_file(comp, gains.GainSet.preset("large"))
+    cfg = cli_tune.config_from_args(_args(tmp_path, "--compare", str(comp), "--holdout", "3"))
+    small = gains.GainSet.preset("small")
+    spec = tune.holdout_spec(cfg, small)
     assert [g.name for g in spec.gains] == ["tuned", "proposed", "proposed_file"]
+    assert (spec.gains[0].b, spec.gains[2].k) == (small.b, gains.GainSet.preset("large").k)
     assert spec.seed == 1 and spec.terrains == 3 and spec.variants == ("HS+HAC",)
     assert spec.chunk_size == spec.n_rollouts == 9  # one chunk: one compile
 
@@ -322,7 +320,7 @@ CONTACT_DELAY_S = 0.1  # s after HAC engages: the in-contact window
 STEPS = tuple(
     float(x) for x in os.environ.get("MJX_LANDING_GRADCHECK_STEPS", "1e-3,1e-4,3e-5").split(",")
 )  # central-difference steps in log-gain units
-# |FD - grad.u| / |grad| allowed at the best step, window A (measured 0.15 and 0.019)
+# |FD - grad.u| / |grad| allowed at the best step, window A
 RTOL = {"random": 0.25, "gradient": 0.05}
 
 
@@ -336,7 +334,7 @@ def _build_grad_problem(tmpdir):
     """
     path = Path(tmpdir) / "step2cm.toml"
     path.write_text('name = "step2cm"\nkind = "obstacle"\nfootstep = 1\nheight = 0.02\n')
-    base = tune._gains_dict(gains.make_gains("proposed"))
+    base = gains.GainSet.preset("proposed")
     prob = tune.build_problem(
         terrain=str(path),
         seed=0,
@@ -459,10 +457,10 @@ def test_gradient_matches_central_differences(grad_problem):
 # float64 (jax_enable_x64, process-global: in a subprocess, so no other test changes
 # dtype). Round-off in J is ~1e-12 there (float32's ~4e-4 scaled by eps 2.2e-16 /
 # 1.2e-7), an FD error of ~1e-12 / (2 * 1e-7) = 5e-6 against |grad| ~ 1..20; steps this
-# small are (almost surely) below any contact event's switch. Tolerance set before the
-# first run: 1e-2 of |grad| at the best step, every window and direction. With the QP's
-# frozen-step derivative it failed (0.15-0.30); with the exact unrolled derivative that
-# tune now uses it passes at 1e-7..3e-6 (module docstring).
+# small are (almost surely) below any contact event's switch. Tolerance 1e-2 of |grad|
+# at the best step, every window and direction, fixed before any measurement: the QP's
+# frozen-step derivative fails it (0.15-0.30), the unrolled derivative that
+# `build_problem` uses passes at 1e-7..3e-6 (module docstring).
 STEPS64 = (1e-5, 1e-6, 1e-7)
 RTOL64 = 1e-2
 

@@ -2,7 +2,7 @@
 
 Sweep chunks are independent: :func:`run_sweep_worker` runs the chunks
 ``i % num_processes == process_id`` of a sweep into a shared output folder
-(``sweep.run_chunks``) and, once every worker is done, process 0 finalizes the results.
+(`engine.run_chunks`) and, once every worker is done, process 0 finalizes the results.
 The workers meet through ``jax.distributed`` (coordinator address, process count and
 id): at the start (process 0 creates the folder), after the chunks (each worker reports
 how it went) and after the results are written. Without a coordinator the workers run
@@ -173,24 +173,24 @@ def run_sweep_worker(
     Worker ``cluster.process_id`` runs (or resumes) chunks ``i % num_processes ==
     process_id`` into ``out_dir`` (shared by every worker: a network file system for
     several hosts). When every worker is done, process 0 writes ``results.parquet`` and
-    ``run.json`` (``sweep.finalize``) and calls ``finish(results)`` (e.g. the report);
+    ``run.json`` (`engine.finalize`) and calls ``finish(results)`` (e.g. the report);
     it returns the results table, the other workers return None.
 
     Without a coordinator (``cluster.coordinator`` None) there is no meeting: each
-    worker runs its chunks (``sweep.run_sweep(..., process_id, num_processes)``) and the
+    worker runs its chunks (``engine.run_sweep(..., process_id, num_processes)``) and the
     one that finds every chunk done when it ends finalizes and calls ``finish`` (if two
     end at once, both write the same results); the others return None. A single process
-    (``num_processes == 1``) is plain ``sweep.run_sweep`` plus ``finish``.
+    (``num_processes == 1``) is plain `engine.run_sweep` plus ``finish``.
 
     Needs ``init_distributed(cluster)`` first when there is a coordinator. Raises
     :class:`ClusterError` on every worker when any worker failed (the shards that were
     finished stay; rerun every worker with the same command to complete the sweep).
     """
-    from mjx_landing.campaign import sweep
+    from mjx_landing.campaign import engine, store
 
     t0 = time.perf_counter()
     if not cluster.distributed:
-        df = sweep.run_sweep(
+        df = engine.run_sweep(
             spec, out_dir, run_chunk, chunk_size=chunk_size, progress=progress, meta=meta,
             command=command, process_id=cluster.process_id,
             num_processes=cluster.num_processes,
@@ -211,12 +211,12 @@ def run_sweep_worker(
     m = _Meeting(cluster, barrier_timeout_s, f"mjx_landing/sweep/{spec.fingerprint}")
 
     # 1. Process 0 creates (or checks) the folder, so every worker resumes the same one.
-    m.meet("prepare", (lambda: sweep.prepare_sweep(spec, out, chunk_size)) if pid == 0 else None)
+    m.meet("prepare", (lambda: store.prepare_sweep(spec, out, chunk_size)) if pid == 0 else None)
 
     # 2. Every worker runs its chunks.
     _, reports = m.meet(
         "chunks",
-        lambda: sweep.run_chunks(
+        lambda: engine.run_chunks(
             spec,
             out,
             run_chunk,
@@ -242,7 +242,7 @@ def run_sweep_worker(
                 for i in infos
             ],
         }  # fmt: skip
-        df = sweep.finalize(out, meta, run_info=run_info)
+        df = engine.finalize(out, meta, run_info=run_info)
         if finish is not None:
             finish(df)
         return df

@@ -1,5 +1,56 @@
-"""Command line interface: ``mjx-landing <command>``."""
+"""Command line interface: ``mjx-landing <command>``, one module per group of commands,
+each with ``add_parser(subparsers)`` and its command function.
 
-from mjx_landing.cli.app import build_parser, main
+Heavy imports (jax, mujoco) happen inside the commands, so argument errors are
+reported at once, before anything is imported or compiled.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from mjx_landing.cli import bench, common, doe, figures, info, sweep, tune, walk
 
 __all__ = ["build_parser", "main"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mjx-landing",
+        description=(
+            "Batched MJX evaluation of humanoid landing on uneven ground: whole-body QP "
+            "control, heel-strike walking and hybrid admittance control (Jo, Park, Oh)."
+        ),
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    info.add_parser(sub)
+    walk.add_parser(sub)
+    sweep.add_parser(sub)  # table2, sweep
+    figures.add_parser(sub)
+    bench.add_parser(sub)
+    sweep.add_report_parser(sub)
+    doe.add_parser(sub)
+    tune.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "func", None) is None:
+        parser.print_help()
+        return 0
+    from mjx_landing.errors import MjxLandingError
+
+    if not getattr(args, "dry_run", False):
+        common.enable_compile_cache()
+
+    try:
+        return int(args.func(args))
+    except MjxLandingError as e:
+        return common.fail(str(e))
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130

@@ -6,7 +6,6 @@ small logged batches through the same `experiment.ChunkRunner` the sweeps use.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import matplotlib
@@ -21,24 +20,21 @@ WINDOW = (-0.25, 0.45)  # s around the planned touchdown on the obstacle
 
 
 def _jobs(terrain: str, variants: list[dict], steps: int = 10, seed: int = 0, trial: int = 0):
-    from mjx_landing.config.gains import make_gains
+    from mjx_landing.config.gains import GainSet
 
     rows = []
     for j, v in enumerate(variants):
-        g = make_gains(v.get("gains", "proposed"))
+        g = GainSet.preset(v.get("gains", "proposed"))
         rows.append(
             {
                 "job": j,
                 "experiment": terrain,
                 "terrain": terrain,
-                "overrides": "{}",
                 "variant": v["variant"],
                 "style": v["variant"].split("+")[0],
                 "hac": v["variant"].endswith("+HAC"),
                 "gains": v.get("gains", "none"),
-                "gains_m": json.dumps(list(map(float, g.m))),
-                "gains_b": json.dumps(list(map(float, g.b))),
-                "gains_k": json.dumps(list(map(float, g.k))),
+                **{f"gains_{k}": x for k, x in g.flat().items()},
                 "heel_angle_deg": v.get("heel_angle_deg", 5.0),
                 "trial": trial,
                 "seed": seed,
@@ -54,7 +50,7 @@ def _run(terrain: str, variants: list[dict], **kw):
     jobs = _jobs(terrain, variants, **kw)
     runner = experiment.ChunkRunner(len(jobs), log_every=LOG_EVERY)
     res = runner(jobs)
-    c = next(iter(runner._cache.values()))
+    c = runner.last_program
     log = {k: np.asarray(v) for k, v in runner.last_logs._asdict().items()}
     return jobs, res, log, c
 

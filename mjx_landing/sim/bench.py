@@ -19,7 +19,6 @@ it is what gradients go through.
 
 from __future__ import annotations
 
-import json
 import multiprocessing as mp
 import os
 import time
@@ -53,7 +52,7 @@ def programs(B: int, *, ticks: int, physics_steps: int, wcfg=None, params=None) 
     ``wcfg``: the controller's `wbc.WBCConfig`; ``params``: the robot's
     `model.HumanoidParams` (solver caps); None = defaults."""
     runner = experiment.ChunkRunner(B, verbose=False, wcfg=wcfg, params=params)
-    c = runner._compiled("exp2", {}, 10, compile=False)
+    c = runner.program("exp2", {}, 10, compile=False)
     sched = jax.tree_util.tree_map(lambda a: a[:ticks], c.sched)
     jobs_vp = jax.tree_util.tree_map(
         lambda a: jnp.broadcast_to(jnp.asarray(a, jnp.float32), (B,) + np.shape(a)),
@@ -242,7 +241,7 @@ def overlapped_steps_per_s(spans: list[tuple[float, float]], steps: int) -> floa
     Not the sum of each worker's own rate: that sum counts workers that did not overlap
     (spawned ones start up to 0.1 s apart) as if they had. At 20,000 steps a worker that
     sum was 23-30 % above all steps over the pool's wall time on 8 and 16 cores of an
-    H100's host, 2 % above at 200,000 (session 13, reports/bench/mujoco_c_h100_host_s13)."""
+    H100's host, 2 % above at 200,000 (reports/bench/mujoco_c_workers_h100_host.log)."""
     start = min(s for s, _ in spans)
     end = max(e for _, e in spans)
     return len(spans) * steps / (end - start)
@@ -328,8 +327,8 @@ def run(
             "mujoco_c_physics_steps_per_s": ref["steps_per_s"],
             "mujoco_c_steps_per_s_per_core": ref["per_core"],
             "physics_speedup_vs_mujoco_c": phys_rate / ref["steps_per_s"],
-            "controller": _non_default(wcfg),
-            "physics": _non_default_physics(params),
+            "controller": controller_changes(wcfg),
+            "physics": physics_changes(params),
         }
         if warp:
             row.update(warp_vs_jax(progs.m_c, B, physics_steps))
@@ -343,12 +342,12 @@ def run(
     return rows
 
 
-def _non_default(wcfg) -> dict:
+def controller_changes(wcfg) -> dict:
     """The `wbc.WBCConfig` fields that differ from the defaults ({} for None)."""
     return {} if wcfg is None else wcfg.changed()
 
 
-def _non_default_physics(params) -> dict:
+def physics_changes(params) -> dict:
     """The solver caps (`PHYSICS_FIELDS`) that differ from the defaults."""
     if params is None:
         return {}
@@ -398,39 +397,3 @@ def markdown(rows: list[dict]) -> str:
                 f"{'yes' if r['warp_as_close_to_c_as_jax'] else 'NO'} |\n"
             )
     return out
-
-
-def main(
-    quick: bool,
-    json_path: str | None,
-    batches: list[int] | None = None,
-    ticks: int | None = None,
-    warp: bool = False,
-    wcfg=None,
-    params=None,
-) -> int:
-    if batches is None:
-        if quick:
-            batches = [4, 8]
-        else:
-            batches = [256 * 2**i for i in range(8)]
-    ticks = ticks or (300 if quick else 2000)
-
-    def save(rows):
-        if json_path:
-            with open(json_path, "w") as f:
-                json.dump(rows, f, indent=2)
-
-    rows = run(
-        batches,
-        ticks=ticks,
-        physics_steps=ticks * 2,
-        quick=quick,
-        on_row=save,
-        warp=warp,
-        wcfg=wcfg,
-        params=params,
-    )
-    print(f"device: {rows[0]['device']}; horizon {ticks} control ticks ({ticks * 2} physics steps)")
-    print(markdown(rows))
-    return 0

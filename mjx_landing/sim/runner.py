@@ -1,10 +1,15 @@
 """Landing experiments on terrain: the simulator behind `table2` and `sweep`.
 
-`ChunkRunner` is the `run_chunk` of `sweep.run_sweep`: a chunk of rollout jobs (one
+`ChunkRunner` is the `run_chunk` of `campaign.run_sweep`: a chunk of rollout jobs (one
 terrain preset, many trials x variants) becomes one vmapped MJX rollout, with the
 terrain (batched tile poses), the variant (FF/HS, heel angle, HAC and its gains) as
 per-rollout arrays. One compiled program serves every chunk of a sweep: the chunk is
 padded to the sweep's chunk size.
+
+A job row names its terrain preset (``terrain``) and its experiment (``experiment``);
+the terrain overrides of a sweep's experiments are not in the rows but in the spec, and
+a runner built with ``experiments=spec.experiments`` applies them. A HAC row carries its
+gains in `config.gains.GAIN_COLUMNS`.
 
 With several devices (default: every local device of the process) the batch is sharded
 over them (`sharding.shard_vmap`: a 1-D mesh over the batch axis, ``P('batch')`` on the
@@ -17,6 +22,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import jax
@@ -27,13 +33,18 @@ from mujoco import mjx
 
 from mjx_landing.config import gains as gains_lib
 from mjx_landing.control import controller as ctl
+from mjx_landing.errors import InvalidConfig
 from mjx_landing.plant import terrain as terrain_lib
 from mjx_landing.sim import rollout, sharding
 from mjx_landing.sim.walk import WalkSetup
 
 
 @dataclass
-class _Compiled:
+class ChunkProgram:
+    """A chunk program and its inputs (`ChunkRunner.program`): the walk, the MJX model of
+    the terrain scene, the tile layout, the jitted or compiled function and the inputs
+    every chunk shares."""
+
     setup: WalkSetup
     mx: mjx.Model
     layout: terrain_lib.TileLayout
@@ -57,8 +68,6 @@ def load_terrain(ref: str, overrides: dict | None) -> terrain_lib.TerrainPreset:
         fields = dict(preset.__dict__)
         for k, v in overrides.items():
             if k not in fields:
-                from mjx_landing.errors import InvalidConfig
-
                 raise InvalidConfig(
                     f"terrain override {k!r} is not a field of preset {preset.name!r}: "
                     f"use one of {', '.join(sorted(fields))}."
@@ -66,6 +75,11 @@ def load_terrain(ref: str, overrides: dict | None) -> terrain_lib.TerrainPreset:
             fields[k] = tuple(v) if isinstance(v, list) else v
         preset = type(preset)(**fields)
     return preset
+
+
+def _ref_key(terrain_ref: str, overrides: dict, steps: int) -> tuple:
+    """A hashable key of a preset reference with its overrides."""
+    return (terrain_ref, json.dumps(overrides, sort_keys=True), int(steps))
 
 
 def _structure_hash(m_c, layout, ids) -> str:
@@ -115,28 +129,41 @@ def experiments_share_program(spec) -> bool:
 
 
 def variant_batch(jobs: pd.DataFrame) -> ctl.VariantParams:
-    """VariantParams with a leading axis over the jobs (numpy float64)."""
+    """VariantParams with a leading axis over the jobs (numpy float64); a HAC row's
+    gains are its `GAIN_COLUMNS` (a `GainSet`, checked), the others run without HAC."""
+    missing = [c for c in gains_lib.GAIN_COLUMNS if c not in jobs.columns]
+    if missing and jobs["hac"].any():
+        raise InvalidConfig(
+            f"the jobs lack the gain columns {', '.join(missing)}; give HAC rows their "
+            "gains as config.gains.GAIN_COLUMNS (GainSet.flat())."
+        )
+    off = gains_lib.GainSet.preset("proposed").arrays()  # unused: HAC is off
     vps = []
-    for row in jobs.itertuples():
-        if row.hac:
-            g = gains_lib.HACGains(
-                *(np.asarray(json.loads(getattr(row, f"gains_{n}")), float) for n in "mbk")
-            )
-        else:
-            g = gains_lib.make_gains("proposed")  # unused: HAC is off
-        vps.append(ctl.variant_params(row.style, float(row.heel_angle_deg), bool(row.hac), g))
+    for row in jobs.to_dict("records"):
+        hac = bool(row["hac"])
+        g = gains_lib.GainSet.from_row(str(row["gains"]), row).arrays() if hac else off
+        vps.append(ctl.variant_params(row["style"], float(row["heel_angle_deg"]), hac, g))
     return jax.tree_util.tree_map(lambda *a: np.stack(a), *vps)
 
 
-# Device memory one rollout of the chunk program needs, with a 3x margin: the bench
-# measured 0.32 MB per rollout (peak bytes in use / batch) on an H100 at 8192 and 16384,
-# over 300 ticks. That run still stacked a log sample per tick (0.15 MB of it); since
-# f383b9c the memory no longer grows with the horizon (test_walk), so a 19.5 s walk
-# needs what 300 ticks do.
+def experiment_terrains(experiments) -> dict[str, tuple[str, dict]]:
+    """``{experiment name: (terrain ref, overrides)}`` from a sweep's experiments
+    (objects with ``name``, ``terrain`` and ``overrides_dict``, as
+    `campaign.spec.Experiment`) or from such a mapping itself."""
+    if isinstance(experiments, Mapping):
+        return {str(k): (str(ref), dict(ov or {})) for k, (ref, ov) in experiments.items()}
+    return {e.name: (e.terrain, dict(e.overrides_dict)) for e in experiments}
+
+
+# Device memory one rollout of the chunk program needs, with a 3x margin: `bench`
+# measured 0.32 MB per rollout (peak bytes in use / batch) on an H100 at 8192 and 16384
+# over 300 ticks, with a program that stacked a log sample per tick (0.15 MB of it). The
+# chunk program stacks none: its memory does not grow with the horizon (test_walk), so
+# a 19.5 s walk needs what 300 ticks do.
 BYTES_PER_ROLLOUT = 1_000_000
-# Largest automatic batch. On an H100 with engine 3 the full loop ran 445.9 simulated s
-# per s at 16384, 454.5 at 32768 and 453.9 at 65536 (`bench`, session 13,
-# reports/bench/bench_h100_s13_*). 32768 would be 1.02x faster, but a chunk is what an
+# Largest automatic batch. On an H100 with engine version 3 the full loop ran 445.9
+# simulated s per s at 16384, 454.5 at 32768 and 453.9 at 65536 (`bench`,
+# reports/bench/bench_h100_engine3_*). 32768 would be 1.02x faster, but a chunk is what an
 # interrupted sweep loses: a chunk of 32768 Table II walks (19.5 s each) runs for about
 # 23 minutes, one of 16384 for about 12.
 MAX_AUTO_BATCH = 16384
@@ -157,7 +184,7 @@ def auto_batch_size(device=None, *, cap: int = MAX_AUTO_BATCH) -> int:
 
 
 class ChunkRunner:
-    """Callable jobs -> results for `sweep.run_sweep`, caching compiled programs.
+    """Callable jobs -> results for `campaign.run_sweep`, caching compiled programs.
 
     ``batch_size``: the most jobs of a chunk. ``devices``: where the batch runs, sharded
     over them: None = every local device, an int k = the first k local devices, or a
@@ -167,7 +194,11 @@ class ChunkRunner:
     ``wcfg``: the whole-body controller's gains and weights (`wbc.WBCConfig`; default
     its defaults), e.g. stiffer swing-foot gains in a sensitivity study. ``params``: the
     robot model's `model.HumanoidParams` (default its defaults), e.g. the constraint
-    solver's caps of a sweep's ``[physics]``.
+    solver's caps of a sweep's ``[physics]``. ``experiments``: a sweep's experiments
+    (``spec.experiments``, or a mapping name -> (terrain ref, overrides)); each job then
+    walks its experiment's terrain with that experiment's overrides. Without them each
+    job walks the preset its ``terrain`` column names, as shipped (jobs built by hand,
+    or a sweep whose experiments override nothing).
     """
 
     def __init__(
@@ -180,6 +211,7 @@ class ChunkRunner:
         gait_overrides: dict | None = None,
         wcfg=None,
         params=None,
+        experiments: Iterable | Mapping | None = None,
     ):
         self.batch_size = int(batch_size)
         if self.batch_size < 1:
@@ -191,19 +223,29 @@ class ChunkRunner:
         self.gait_overrides = dict(gait_overrides or {})
         self.wcfg = wcfg
         self.params = params
-        self._cache: dict[tuple, _Compiled] = {}
+        self.experiments = None if experiments is None else experiment_terrains(experiments)
+        self._cache: dict[tuple, ChunkProgram] = {}
         # (terrain ref, overrides, steps) -> cache key: a chunk that hits the cache does
         # not rebuild and hash its MuJoCo model again
         self._keys: dict[tuple, tuple] = {}
         self.last_logs = None
+        # the program the last chunk ran on (its plan, tile layout, model)
+        self.last_program: ChunkProgram | None = None
 
-    def _compiled(
-        self, terrain_ref: str, overrides: dict, steps: int, *, compile: bool = True
-    ) -> _Compiled:
-        """The chunk program and its inputs; with ``compile=False`` everything but the
-        compile (``fn`` is then the jitted function, ``compile_s`` NaN, nothing cached):
-        for callers that build their own program from the parts, like `bench`."""
-        ref_key = (terrain_ref, json.dumps(overrides, sort_keys=True), steps)
+    def programs(self) -> list[ChunkProgram]:
+        """The programs compiled so far (one per distinct terrain structure)."""
+        return list(self._cache.values())
+
+    def program(
+        self, terrain_ref: str, overrides: dict | None = None, steps: int = 10, *,
+        compile: bool = True,
+    ) -> ChunkProgram:  # fmt: skip
+        """The chunk program of a terrain preset (with field ``overrides``) and its inputs;
+        with ``compile=False`` everything but the compile (``fn`` is then the jitted
+        function, ``compile_s`` NaN, nothing cached): for callers that build their own
+        program from the parts, like `bench`."""
+        overrides = dict(overrides or {})
+        ref_key = _ref_key(terrain_ref, overrides, steps)
         if compile and self._keys.get(ref_key) in self._cache:
             return self._cache[self._keys[ref_key]]
         preset = load_terrain(terrain_ref, overrides)
@@ -248,7 +290,7 @@ class ChunkRunner:
             fn = sharding.shard_vmap(sim, axes, mesh)
             mx_b, d0, sched, vp = jax.device_put((mx_b, d0, sched, vp), shardings)
         if not compile:
-            return _Compiled(
+            return ChunkProgram(
                 setup, mx, layout, ids, preset, fn, sched, d0, in_axes, float("nan"), shardings,
                 key[0],
             )  # fmt: skip
@@ -259,7 +301,7 @@ class ChunkRunner:
             )
         t0 = time.perf_counter()
         compiled = fn.lower(mx_b, d0, sched, vp).compile()
-        c = _Compiled(
+        c = ChunkProgram(
             setup, mx, layout, ids, preset, compiled, sched, d0, in_axes,
             time.perf_counter() - t0, shardings, key[0],
         )  # fmt: skip
@@ -268,38 +310,63 @@ class ChunkRunner:
             print(f"compiled in {c.compile_s:.0f} s", flush=True)
         return c
 
-    def _chunk_presets(self, jobs: pd.DataFrame, c: _Compiled) -> list:
+    def job_terrains(self, jobs: pd.DataFrame) -> list[tuple[str, dict]]:
+        """Each job's (terrain ref, overrides): its experiment's (see ``experiments``),
+        else its ``terrain`` column's preset as shipped."""
+        if "overrides" in jobs.columns:
+            raise InvalidConfig(
+                "job tables carry no 'overrides' column; pass the experiments' terrain "
+                "overrides as ChunkRunner(..., experiments=spec.experiments)."
+            )
+        if self.experiments is None:
+            return [(str(t), {}) for t in jobs["terrain"]]
+        out = []
+        for name, terrain in zip(jobs["experiment"], jobs["terrain"], strict=True):
+            if name not in self.experiments:
+                raise InvalidConfig(
+                    f"job of experiment {name!r} is not one of this runner's experiments "
+                    f"({', '.join(self.experiments)}); build the runner with the "
+                    "experiments of the sweep whose jobs it runs."
+                )
+            ref, ov = self.experiments[name]
+            if ref != terrain:
+                raise InvalidConfig(
+                    f"job of experiment {name!r} names terrain {terrain!r}, but the "
+                    f"runner's experiment {name!r} walks {ref!r}; build the runner with "
+                    "the experiments of the sweep whose jobs it runs."
+                )
+            out.append((ref, ov))
+        return out
+
+    def _chunk_presets(self, jobs: pd.DataFrame, c: ChunkProgram) -> list:
         """Each job's own terrain preset; a chunk may mix presets (``mix_experiments``)
         only where they share the compiled program (`terrain_structure`)."""
         by_key = {}
         out = []
-        for ref, ov, steps in zip(jobs.terrain, jobs.overrides, jobs.steps, strict=True):
-            key = (ref, ov if isinstance(ov, str) else "{}")
-            if key not in by_key:
-                preset = load_terrain(ref, json.loads(key[1]))
+        for (ref, ov), steps in zip(self.job_terrains(jobs), jobs["steps"], strict=True):
+            ref_key = _ref_key(ref, ov, int(steps))
+            if ref_key not in by_key:
+                preset = load_terrain(ref, ov)
                 if preset != c.preset:
-                    ref_key = (ref, json.dumps(json.loads(key[1]), sort_keys=True), int(steps))
                     if ref_key not in self._keys:
                         mine = terrain_structure(
                             preset, int(steps), self.gait_overrides, self.params
                         )
                         self._keys[ref_key] = (mine, int(steps))
                     if self._keys[ref_key][0] != c.structure:
-                        from mjx_landing.errors import InvalidConfig
-
                         raise InvalidConfig(
                             f"terrains {c.preset.name!r} and {preset.name!r} need different "
                             "simulation programs, so their rollouts cannot share a chunk; "
                             "set mix_experiments = false in the sweep file."
                         )
-                by_key[key] = preset
-            out.append(by_key[key])
+                by_key[ref_key] = preset
+            out.append(by_key[ref_key])
         return out
 
     def __call__(self, jobs: pd.DataFrame) -> pd.DataFrame:
-        first = jobs.iloc[0]
-        overrides = json.loads(first.overrides) if isinstance(first.overrides, str) else {}
-        c = self._compiled(first.terrain, overrides, int(first.steps))
+        ref, ov = self.job_terrains(jobs.iloc[:1])[0]
+        c = self.program(ref, ov, int(jobs["steps"].iloc[0]))
+        self.last_program = c
         n = len(jobs)
         B = self.compiled_batch_size
         if n > B:

@@ -1,0 +1,108 @@
+"""What the commands share: the error sentence, the device, the worker options of a
+sweep and JAX's persistent compilation cache.
+
+Nothing here imports JAX at module level: argument errors are reported before anything
+heavy is imported or compiled.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+__all__ = [
+    "GAINS_HELP",
+    "add_cluster_flags",
+    "cluster",
+    "compile_cache_dir",
+    "device_kind",
+    "enable_compile_cache",
+    "fail",
+    "start_cluster",
+]
+
+#: The ``--gains`` value every command takes (`config.gains.gain_set_arg`).
+GAINS_HELP = "HAC gain set: small, proposed, large or FILE.toml"
+
+
+def fail(message: str) -> int:
+    """Print ``mjx-landing: error: MESSAGE`` to stderr; returns the exit code 2."""
+    print(f"mjx-landing: error: {message}", file=sys.stderr)
+    return 2
+
+
+def device_kind() -> str:
+    """``platform:device kind`` of JAX's first device (imports JAX)."""
+    import jax
+
+    d = jax.devices()[0]
+    return f"{d.platform}:{d.device_kind}"
+
+
+def add_cluster_flags(p: argparse.ArgumentParser) -> None:
+    """The worker options of `table2` and `sweep` (`campaign.workers.Cluster`)."""
+    g = p.add_argument_group(
+        "several workers", "split the sweep's chunks over processes/hosts (docs/cluster.md)"
+    )
+    g.add_argument(
+        "--num-processes", type=int, default=1, metavar="N",
+        help="workers in all (default: %(default)s)",
+    )  # fmt: skip
+    g.add_argument(
+        "--process-id", type=int, default=0, metavar="I",
+        help="this worker: 0..N-1 (default: %(default)s)",
+    )  # fmt: skip
+    g.add_argument(
+        "--coordinator",
+        default=None,
+        metavar="HOST:PORT",
+        help="process 0's address for jax.distributed (same on every worker); without "
+        "it (the default) the workers run independently",
+    )
+
+
+def cluster(args: argparse.Namespace):
+    """(Cluster, None) from the worker flags, or (None, error sentence); no JAX import."""
+    from mjx_landing.campaign import workers
+
+    c = workers.Cluster(args.num_processes, args.process_id, args.coordinator)
+    err = workers.cluster_error(c)
+    return (None, err) if err else (c, None)
+
+
+def start_cluster(c, args: argparse.Namespace) -> None:
+    """jax.distributed for workers with a coordinator: before JAX touches a device."""
+    if c.distributed and not args.dry_run:
+        from mjx_landing.campaign import workers
+
+        workers.init_distributed(c)
+
+
+def compile_cache_dir() -> str | None:
+    """Where compiled programs are kept between runs: ``$MJX_LANDING_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/mjx-landing/xla`` (``~/.cache/...``); an empty variable turns it off."""
+    env = os.environ.get("MJX_LANDING_CACHE_DIR")
+    if env is not None:
+        return env or None
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return str(Path(base) / "mjx-landing" / "xla")
+
+
+def enable_compile_cache() -> None:
+    """JAX's persistent compilation cache, keyed by the program: a rerun, a resumed sweep,
+    or a second experiment whose terrain has the same structure (exp1 after exp2, a
+    severity ladder) loads the executable instead of compiling it again (1-2 min each on
+    a GPU). Only programs that took a second or more to compile are stored."""
+    path = compile_cache_dir()
+    if not path:
+        return
+    if "jax" in sys.modules:  # already imported (a caller's process): set it live
+        import jax
+
+        jax.config.update("jax_compilation_cache_dir", path)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    else:  # read by JAX when it is imported; commands that never need it stay fast
+        os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", path)
+        os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")

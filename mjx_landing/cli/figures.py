@@ -1,0 +1,37 @@
+"""``mjx-landing figures``: the paper's Fig. 3, 5, 6 and 7 from our own rollouts
+(`mjx_landing.paper.figures`)."""
+
+from __future__ import annotations
+
+import argparse
+
+from mjx_landing.cli import common
+
+__all__ = ["FIGURES", "add_parser", "cmd_figures"]
+
+FIGURES = ("fig3", "fig5", "fig6", "fig7")
+
+
+def add_parser(subparsers) -> None:
+    """Add the ``figures`` subcommand to ``subparsers``."""
+    p = subparsers.add_parser("figures", help="the paper's Fig. 3, 5, 6, 7 from our own rollouts")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument(
+        "--only", nargs="+", default=None,
+        help=f"a subset of {' '.join(FIGURES)} (default: all four)",
+    )  # fmt: skip
+    p.set_defaults(func=cmd_figures)
+
+
+def cmd_figures(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    which = args.only or list(FIGURES)
+    bad = [w for w in which if w not in FIGURES]
+    if bad:
+        return common.fail(f"unknown figure {bad[0]!r}: use any of {', '.join(FIGURES)}.")
+    from mjx_landing.paper import figures
+
+    for p in figures.write_all(Path(args.out), which):
+        print(f"wrote {p} (and its CSV)")
+    return 0

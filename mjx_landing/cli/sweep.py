@@ -1,0 +1,273 @@
+"""``mjx-landing table2``, ``sweep`` and ``report``: run or resume a Monte Carlo sweep on
+the MJX batch runner, and rebuild a sweep's report from its results."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from mjx_landing.cli import common
+
+__all__ = ["add_parser", "add_report_parser", "chunking", "cmd_report", "cmd_sweep", "cmd_table2"]
+
+
+def add_parser(subparsers) -> None:
+    """Add the ``table2`` and ``sweep`` subcommands to ``subparsers`` (``report``:
+    `add_report_parser`, so that the help lists it after ``bench``)."""
+    p = subparsers.add_parser(
+        "table2", help="the paper's Table II on N random terrains per experiment"
+    )
+    p.add_argument(
+        "--terrains", type=int, default=None,
+        help="terrains per experiment (default: 1 on a CPU, 1000 on an accelerator)",
+    )  # fmt: skip
+    p.add_argument(
+        "--seed", type=int, default=0, help="master seed of the terrains (default: %(default)s)"
+    )
+    p.add_argument("--gains", default=None, help=f"{common.GAINS_HELP} (default: the sweep file's)")
+    p.add_argument(
+        "--config", default=None,
+        help="sweep TOML to start from (default: sweeps/table2.toml)",
+    )  # fmt: skip
+    p.add_argument(
+        "--chunk-size", type=int, default=None,
+        help="rollouts per batch/chunk (default: the sweep file's; on an accelerator as "
+        "many as half its memory holds, up to 16384 a device, if that is more)",
+    )  # fmt: skip
+    p.add_argument(
+        "--controller",
+        default=None,
+        metavar="K=V,...",
+        help="whole-body controller settings (wbc.WBCConfig fields), e.g. "
+        "qp_iterations=5,qp_split=false; recorded with the sweep (default: WBCConfig's)",
+    )
+    p.add_argument(
+        "--physics",
+        default=None,
+        metavar="K=V,...",
+        help="MJX constraint-solver caps (model.HumanoidParams solver_iterations, "
+        "ls_iterations), default 4 and 4, e.g. solver_iterations=8,ls_iterations=8; recorded",
+    )
+    _run_flags(p)
+    common.add_cluster_flags(p)
+    p.set_defaults(func=cmd_table2)
+
+    p = subparsers.add_parser("sweep", help="run a sweep defined in a TOML file (see sweeps/)")
+    p.add_argument("file", help="sweeps/FILE.toml or a sweep name")
+    _run_flags(p)
+    common.add_cluster_flags(p)
+    p.set_defaults(func=cmd_sweep)
+
+
+def add_report_parser(subparsers) -> None:
+    """Add the ``report`` subcommand to ``subparsers``."""
+    p = subparsers.add_parser("report", help="rebuild table2.md/csv/png from a sweep's results")
+    p.add_argument("dir", help="a sweep output directory")
+    p.set_defaults(func=cmd_report)
+
+
+def _run_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, help="output directory (resumable)")
+    p.add_argument("--dry-run", action="store_true", help="print the plan, run nothing")
+    p.add_argument(
+        "--estimate", type=float, default=None,
+        help="seconds per rollout for --dry-run's time estimate (default: none, unknown)",
+    )  # fmt: skip
+
+
+def chunking(spec, out: Path, chunk_size: int | None, on_gpu: bool, n_local: int):
+    """The spec with the chunk size and experiment mixing this run uses: a resumed
+    folder's own (the job order depends on them), else the accelerator's batch and one
+    program across experiments on a GPU. ``chunk_size`` is --chunk-size (None: not
+    given). A folder where nothing has been computed yet (after running out of device
+    memory, say) binds nothing."""
+    import dataclasses
+
+    from mjx_landing.campaign import store
+    from mjx_landing.sim import runner as experiment
+
+    # What binds a resumed run is a folder with saved chunks (as in `store.resolve`).
+    stored = store.read_sweep_json(out) if store.has_shards(out) else None
+    if stored is not None and stored.get("fingerprint") == spec.fingerprint:
+        # a resumed sweep keeps its chunks (the job order depends on them)
+        spec = dataclasses.replace(spec, chunk_size=int(stored["chunk_size"]))
+    elif on_gpu and chunk_size is None:
+        # A preset's chunk size is sized for a CPU; an accelerator wants thousands.
+        auto = experiment.auto_batch_size() * n_local
+        if auto > spec.chunk_size:
+            spec = dataclasses.replace(spec, chunk_size=auto)
+            print(f"chunks of up to {auto} rollouts on this device (--chunk-size sets it)")
+    if (
+        on_gpu
+        and stored is None
+        and not spec.mix_experiments
+        and len(spec.experiments) > 1
+        and experiment.experiments_share_program(spec)
+    ):
+        # One batch across experiments (Table II's exp1 and exp2 run the same program):
+        # 1,000 terrains per cell are one chunk of 8,000, not two half-size ones.
+        spec = dataclasses.replace(spec, mix_experiments=True)
+        print("chunks mix experiments (their terrains share one program)")
+    return spec
+
+
+def _settings_lines(spec) -> dict[str, str]:
+    """The sweep's non-default controller and physics settings, as printed and as they
+    head the report (so a table says what produced it)."""
+    return {
+        label: ", ".join(f"{k}={v}" for k, v in fields)
+        for label, fields in (("controller", spec.controller), ("physics", spec.physics))
+        if fields
+    }
+
+
+def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
+    """Shared by `table2` and `sweep`: run or resume (this worker's chunks), then write
+    the results and the report (process 0, or the last independent worker)."""
+    import time
+
+    from mjx_landing.campaign import engine, jobs, workers
+
+    n, pid = cluster.num_processes, cluster.process_id
+    if args.dry_run:
+        engine.run_sweep(
+            spec, out, lambda chunk: None, dry_run=True, seconds_per_rollout=args.estimate,
+            process_id=pid, num_processes=n,
+        )  # fmt: skip
+        return 0
+    common.start_cluster(cluster, args)
+    import jax
+
+    from mjx_landing.sim import runner as experiment
+
+    on_gpu = jax.default_backend() != "cpu"
+    n_local = len(jax.local_devices())
+    who = f", worker {pid} of {n}" if n > 1 else ""
+    print(f"device: {common.device_kind()} ({n_local} local device(s){who})", flush=True)
+    spec = chunking(spec, out, getattr(args, "chunk_size", None), on_gpu, n_local)
+    # Compile for the largest chunk only: one terrain per experiment needs 4, not 64.
+    biggest = jobs.largest_chunk(spec)
+    runner = experiment.ChunkRunner(
+        biggest,
+        wcfg=spec.wbc_config(),
+        params=spec.physics_params(),
+        experiments=spec.experiments,
+    )
+    settings = _settings_lines(spec)
+    for label, text in settings.items():
+        print(f"{label}: {text}", flush=True)
+    if runner.compiled_batch_size != biggest:
+        print(
+            f"note: chunks of {biggest} are padded to {runner.compiled_batch_size} "
+            f"rollouts (a multiple of the {n_local} devices); a chunk size that is a multiple "
+            "avoids the waste.",
+            flush=True,
+        )
+    t0 = time.perf_counter()
+    meta = {
+        "command": " ".join(sys.argv),
+        "device": common.device_kind(),
+        "seed": spec.seed,
+        "config": spec.to_dict(),
+        "gpu": on_gpu,
+        "local_devices": n_local,
+        "num_processes": n,
+    }
+
+    def finish(df):
+        from mjx_landing.analysis import report  # only where the results are written
+
+        wall = time.perf_counter() - t0
+        engine.finalize(out, {**meta, "wall_time_s": wall})
+        paths = report.write_table2(
+            df,
+            out,
+            title=title,
+            meta={
+                "device": meta["device"],
+                "seed": spec.seed,
+                **settings,
+                "wall time [s]": round(wall, 1),
+            },
+        )
+        names = ", ".join(p.name for p in (paths.md, paths.csv, paths.png))
+        print(f"wrote {out}/results.parquet, run.json, {names}")
+        print(paths.md.read_text())
+
+    try:
+        df = workers.run_sweep_worker(spec, out, runner, cluster, meta=meta, finish=finish)
+    except workers.ClusterError as e:
+        print(f"mjx-landing: worker {pid} of {n}: {e}", file=sys.stderr)
+        return 1
+    if df is None:
+        print(
+            f"worker {pid} of {n}: done; "
+            + (
+                "process 0 wrote the results."
+                if cluster.distributed
+                else "the last worker to finish writes the results."
+            )
+        )
+    return 0
+
+
+def cmd_table2(args: argparse.Namespace) -> int:
+    from mjx_landing.campaign import settings, spec
+    from mjx_landing.config.gains import gain_set_arg
+    from mjx_landing.errors import MjxLandingError
+
+    if args.terrains is not None and args.terrains <= 0:
+        return common.fail(f"--terrains must be a positive integer, got {args.terrains}.")
+    cluster, err = common.cluster(args)
+    if err:
+        return common.fail(err)
+    try:
+        overrides: dict = {"seed": args.seed}
+        if args.terrains is None:
+            common.start_cluster(cluster, args)  # before JAX picks its backend
+            import jax
+
+            # The same command scales up where there is an accelerator. On a 2-core CPU
+            # one terrain per experiment (8 rollouts) takes about 4.5 minutes, most of it
+            # compiling; 16 take about an hour.
+            args.terrains = 1 if jax.default_backend() == "cpu" else 1000
+        overrides["terrains"] = args.terrains
+        if args.gains is not None:
+            # a preset stays a name; a file's set is inline, named after the file's stem
+            overrides["gains"] = [gain_set_arg(args.gains).to_spec()]
+        if args.chunk_size is not None:
+            overrides["chunk_size"] = args.chunk_size
+        if args.controller is not None:
+            overrides["controller"] = settings.parse_fields(args.controller)
+        if args.physics is not None:
+            overrides["physics"] = settings.parse_fields(args.physics)
+        s = spec.load_sweep(args.config or "table2", overrides=overrides)
+    except MjxLandingError as e:
+        return common.fail(str(e))
+    return _run(s, Path(args.out), args, "Table II: landing success on uneven terrain", cluster)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from mjx_landing.campaign import spec
+    from mjx_landing.errors import MjxLandingError
+
+    cluster, err = common.cluster(args)
+    if err:
+        return common.fail(err)
+    try:
+        s = spec.load_sweep(args.file)
+    except MjxLandingError as e:
+        return common.fail(str(e))
+    return _run(s, Path(args.out), args, f"Sweep {s.name}", cluster)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from mjx_landing.analysis import report
+
+    try:
+        paths = report.rebuild_report(args.dir)
+    except (FileNotFoundError, ValueError) as e:
+        return common.fail(str(e))
+    print(f"wrote {paths.md}, {paths.csv}, {paths.png}")
+    return 0
