@@ -22,6 +22,10 @@ from importlib import import_module as _import_module
 # XLA's thread pool is as small as the core count; a pool of at least 4 avoids it. This
 # must be set before jax is imported, and it changes nothing on GPUs.
 _os.environ.setdefault("PJRT_NPROC", str(max(4, _os.cpu_count() or 1)))
+# MuJoCo picks its offscreen OpenGL backend when it is imported. Without a display the
+# default (GLFW) cannot open a context, so `replay` videos render through EGL there.
+if not (_os.environ.get("DISPLAY") or _os.environ.get("WAYLAND_DISPLAY")):
+    _os.environ.setdefault("MUJOCO_GL", "egl")
 
 __version__ = "0.1.0"
 

@@ -7,6 +7,7 @@ import time
 
 import pytest
 
+import mjx_landing
 from mjx_landing import cli
 from mjx_landing.cli import common
 from mjx_landing.cli import sweep as cli_sweep
@@ -21,9 +22,18 @@ def _run(argv, capsys):
     return code, err
 
 
-def test_help_and_info(capsys):
-    assert cli.main([]) == 0
-    assert "walk" in capsys.readouterr().out
+def test_help_version_and_info(capsys):
+    # a bare command is an error: usage on stderr, exit 2
+    assert cli.main([]) == 2
+    err = capsys.readouterr().err
+    assert "usage: mjx-landing" in err and "give a command" in err
+    with pytest.raises(SystemExit) as e:
+        cli.main(["--help"])
+    assert e.value.code == 0 and "replay" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as e:
+        cli.main(["--version"])
+    assert e.value.code == 0
+    assert capsys.readouterr().out.strip() == f"mjx-landing {mjx_landing.__version__}"
     assert cli.main(["info"]) == 0
     out = capsys.readouterr().out
     assert "mujoco-mjx" in out and "67.20 kg" in out and "nv=28" in out
@@ -202,3 +212,34 @@ def test_every_command_has_help_with_its_defaults(capsys):
         assert text.startswith(f"usage: mjx-landing {name}")
         if name in ("walk", "table2", "bench"):
             assert "(default:" in text, name
+
+
+def test_table2_config_file_is_taken_as_written(tmp_path, capsys):
+    """`table2 --config FILE` plans the file's seed and terrains; an option given on the
+    command line overrides the file, and the plan says where each value came from."""
+    cfg = tmp_path / "mine.toml"
+    cfg.write_text(
+        'name = "mine"\nseed = 7\nterrains = 3\nvariants = ["FF", "HS"]\n'
+        'experiments = [{name = "exp1"}]\n'
+    )
+    out = str(tmp_path / "out")
+    assert cli.main(["table2", "--config", str(cfg), "--dry-run", "--out", out]) == 0
+    text = capsys.readouterr().out
+    assert f"seed 7 ({cfg}), terrains 3 ({cfg})" in text
+    assert "1 experiment(s) (exp1) x 3 terrain(s) x 2 rollout(s)" in text
+    assert cli.main(["table2", "--config", str(cfg), "--seed", "2", "--terrains", "5",
+                     "--dry-run", "--out", out]) == 0  # fmt: skip
+    text = capsys.readouterr().out
+    assert "seed 2 (--seed), terrains 5 (--terrains)" in text and "x 5 terrain(s)" in text
+
+
+def test_dry_run_checks_terrain_presets(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        'name = "bad"\nseed = 0\nterrains = 2\nvariants = ["FF"]\nexperiments = [{name = '
+        '"e", terrain = "exp2", overrides = {height_range = [0.05, 0.01]}}]\n'
+    )
+    assert cli.main(["sweep", str(bad), "--dry-run", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "experiment 'e'" in err and "height_range" in err
+    assert not (tmp_path / "o").exists()

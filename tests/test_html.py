@@ -13,7 +13,6 @@ from test_stats import make_fake_results
 
 from mjx_landing.analysis import html, report
 
-
 _VOID = ("img", "meta", "br", "hr", "link", "input")
 
 

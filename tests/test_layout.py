@@ -95,7 +95,9 @@ def test_imports_run_one_way():
     bad = []
     for mod, path in MODULES.items():
         top, level = _layer(mod)
-        for dep, line, _ in _imports(mod, path):
+        for dep, line, attr in _imports(mod, path):
+            if dep == "mjx_landing" and attr == "__version__":
+                continue  # the root package's one constant (its __init__ imports lazily)
             dtop, dlevel = _layer(dep)
             if dtop != top and dlevel >= level:
                 bad.append(f"{path.relative_to(PKG.parent)}:{line} ({top}) imports {dep}")

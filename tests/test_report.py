@@ -105,3 +105,31 @@ def test_rebuild_report(tmp_path):
     assert paths.csv.parent == tmp_path and paths.png.is_file()
     for cell in stats.table2(df).to_numpy().ravel():
         assert cell in md
+
+
+def test_rebuilding_a_finished_folder_gives_the_same_files(tmp_path):
+    """`report DIR` reads the title, metadata and settings the run kept in run.json."""
+    df = make_fake_results(8, seed=5)
+    out = tmp_path / "run"
+    out.mkdir()
+    df.to_parquet(out / "results.parquet")
+    rep = {
+        "title": "Table II: a stored title",
+        "meta": {"device": "gpu:H100", "seed": 5, "wall time [s]": 421.2},
+        "settings": {
+            "success_criteria": {"tilt": "the trunk tilts more than 30 deg"},
+            "success_criteria_tilt_deg": 30.0,
+            "engine_version": 4,
+            "packages": {"jax": "0.10.2"},
+        },
+    }
+    (out / "run.json").write_text(json.dumps({"report": rep}), encoding="utf-8")
+    first = report.write_table2(df, out, **rep)
+    before = {p.name: p.read_bytes() for p in first}
+    again = report.rebuild_report(out)
+    after = {p.name: p.read_bytes() for p in again}
+    assert before == after
+    md = again.md.read_text(encoding="utf-8")
+    assert md.startswith("# Table II: a stored title")
+    assert "- device: gpu:H100" in md and "wall time [s]: 421.2" in md
+    assert "`tilt`: the trunk tilts more than 30 deg" in md and "engine version: 4" in md

@@ -396,17 +396,28 @@ def rebuild_report(
     """Re-read the results saved in ``out_dir`` and rewrite its report files.
 
     ``out_dir``: a sweep directory (or its parquet file; the report goes next to it).
-    Results: see :func:`load_results`. Metadata: ``meta.json`` beside the results if present (a
-    JSON object; its ``title`` key, if any, is the default title).
+    Results: see :func:`load_results`. Title, metadata and settings: the ``report`` record
+    that the run kept in ``run.json``, so a finished folder is rebuilt to the same files;
+    else ``meta.json`` beside the results if present (a JSON object; its ``title`` key, if
+    any, is the default title).
     """
     out = Path(out_dir)
     df = load_results(out)
     target = out if out.is_dir() else out.parent
-    meta = None
-    meta_path = target / "meta.json"
-    if meta_path.is_file():
-        loaded = json.loads(meta_path.read_text(encoding="utf-8"))
+    meta = settings = None
+    stored_title = None
+    run_path = target / "run.json"
+    run = json.loads(run_path.read_text(encoding="utf-8")) if run_path.is_file() else {}
+    rep = run.get("report") if isinstance(run, dict) else None
+    if isinstance(rep, dict):
+        stored_title, meta, settings = rep.get("title"), rep.get("meta"), rep.get("settings")
+    elif (target / "meta.json").is_file():
+        loaded = json.loads((target / "meta.json").read_text(encoding="utf-8"))
         meta = loaded if isinstance(loaded, dict) else {"meta": loaded}
+        stored_title = meta.pop("title", None)
     if title is None:
-        title = str(meta.pop("title")) if meta and "title" in meta else DEFAULT_TITLE
-    return write_table2(df, target, method=method, alpha=alpha, title=title, meta=meta, bins=bins)
+        title = str(stored_title) if stored_title else DEFAULT_TITLE
+    return write_table2(
+        df, target, method=method, alpha=alpha, title=title, meta=meta, bins=bins,
+        settings=settings,
+    )  # fmt: skip

@@ -11,7 +11,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from mjx_landing.cli import bench, common, doe, figures, info, sweep, tune, walk
+from mjx_landing.cli import bench, common, doe, figures, info, replay, sweep, tune, walk
 
 __all__ = ["build_parser", "main"]
 
@@ -24,6 +24,9 @@ def build_parser() -> argparse.ArgumentParser:
             "control, heel-strike walking and hybrid admittance control (Jo, Park, Oh)."
         ),
     )
+    from mjx_landing import __version__
+
+    parser.add_argument("--version", action="version", version=f"mjx-landing {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     info.add_parser(sub)
     walk.add_parser(sub)
@@ -31,6 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     figures.add_parser(sub)
     bench.add_parser(sub)
     sweep.add_report_parser(sub)
+    replay.add_parser(sub)
     doe.add_parser(sub)
     tune.add_parser(sub)
     return parser
@@ -40,8 +44,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
-        parser.print_help()
-        return 0
+        parser.print_usage(sys.stderr)
+        return common.fail("give a command; `mjx-landing --help` lists them.")
     from mjx_landing.errors import MjxLandingError
 
     if not getattr(args, "dry_run", False):

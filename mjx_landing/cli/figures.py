@@ -20,6 +20,13 @@ def add_parser(subparsers) -> None:
         "--only", nargs="+", default=None,
         help=f"a subset of {' '.join(FIGURES)} (default: all four)",
     )  # fmt: skip
+    p.add_argument(
+        "--seed", type=int, default=0, help="Fig. 7: master seed of its terrain (default: 0)"
+    )
+    p.add_argument(
+        "--trial", type=int, default=0,
+        help="Fig. 7: which terrain trial of Experiment 1 it walks (default: 0)",
+    )  # fmt: skip
     p.set_defaults(func=cmd_figures)
 
 
@@ -30,8 +37,11 @@ def cmd_figures(args: argparse.Namespace) -> int:
     bad = [w for w in which if w not in FIGURES]
     if bad:
         return common.fail(f"unknown figure {bad[0]!r}: use any of {', '.join(FIGURES)}.")
+    for flag, v in (("--seed", args.seed), ("--trial", args.trial)):
+        if not 0 <= v < 2**31:
+            return common.fail(f"{flag} must be an integer within 0..2**31-1, got {v}.")
     from mjx_landing.paper import figures
 
-    for p in figures.write_all(Path(args.out), which):
+    for p in figures.write_all(Path(args.out), which, seed=args.seed, trial=args.trial):
         print(f"wrote {p} (and its CSV)")
     return 0

@@ -20,11 +20,13 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument(
         "--terrains", type=int, default=None,
-        help="terrains per experiment (default: 1 on a CPU, 1000 on an accelerator)",
+        help="terrains per experiment (default: the --config file's; without --config 1 on "
+        "a CPU, 1000 on an accelerator)",
     )  # fmt: skip
     p.add_argument(
-        "--seed", type=int, default=0, help="master seed of the terrains (default: %(default)s)"
-    )
+        "--seed", type=int, default=None,
+        help="master seed of the terrains (default: the --config file's, else 0)",
+    )  # fmt: skip
     p.add_argument("--gains", default=None, help=f"{common.GAINS_HELP} (default: the sweep file's)")
     p.add_argument(
         "--config", default=None,
@@ -112,6 +114,27 @@ def chunking(spec, out: Path, chunk_size: int | None, on_gpu: bool, n_local: int
     return spec
 
 
+def _dry_run_spec(spec, out: Path, args: argparse.Namespace):
+    """What a dry run checks beyond the sweep file: every terrain preset with its
+    overrides (as the run will build them), then the chunking the run would use on the
+    device found here (imports JAX, after every file has been checked)."""
+    from mjx_landing.sim import runner as experiment
+
+    for e in spec.experiments:
+        try:
+            experiment.load_terrain(e.terrain, e.overrides_dict)
+        except Exception as err:  # the preset's own sentence, with the experiment named
+            from mjx_landing.errors import InvalidConfig
+
+            raise InvalidConfig(f"experiment {e.name!r}: {err}") from None
+    import jax
+
+    on_gpu = jax.default_backend() != "cpu"
+    n_local = len(jax.local_devices())
+    print(f"device found: {common.device_kind()} ({n_local} local device(s))")
+    return chunking(spec, out, getattr(args, "chunk_size", None), on_gpu, n_local)
+
+
 def _settings_lines(spec) -> dict[str, str]:
     """The sweep's non-default controller and physics settings, as printed and as they
     head the report (so a table says what produced it)."""
@@ -131,6 +154,7 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
 
     n, pid = cluster.num_processes, cluster.process_id
     if args.dry_run:
+        spec = _dry_run_spec(spec, out, args)
         engine.run_sweep(
             spec, out, lambda chunk: None, dry_run=True, seconds_per_rollout=args.estimate,
             process_id=pid, num_processes=n,
@@ -139,6 +163,8 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
     common.start_cluster(cluster, args)
     import jax
 
+    from mjx_landing.campaign import spec as spec_lib
+    from mjx_landing.sim import rollout
     from mjx_landing.sim import runner as experiment
 
     on_gpu = jax.default_backend() != "cpu"
@@ -154,6 +180,7 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
         params=spec.physics_params(),
         experiments=spec.experiments,
     )
+    runner_rcfg = rollout.RolloutConfig()  # the runner's: no logs, default criteria
     settings = _settings_lines(spec)
     for label, text in settings.items():
         print(f"{label}: {text}", flush=True)
@@ -177,21 +204,32 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
 
     def finish(df):
         from mjx_landing.analysis import report  # only where the results are written
+        from mjx_landing.campaign import provenance
 
         wall = time.perf_counter() - t0
-        engine.finalize(out, {**meta, "wall_time_s": wall})
-        paths = report.write_table2(
-            df,
-            out,
-            title=title,
-            meta={
+        # Everything the report says, kept in run.json: `report DIR` rebuilds the same files.
+        rep = {
+            "title": title,
+            "meta": {
                 "device": meta["device"],
                 "seed": spec.seed,
                 **settings,
                 "wall time [s]": round(wall, 1),
             },
-        )
-        names = ", ".join(p.name for p in (paths.md, paths.csv, paths.png))
+            "settings": {
+                "success_criteria": experiment.success_criteria(runner_rcfg),
+                "success_criteria_tilt_deg": runner_rcfg.max_tilt_deg,
+                "engine_version": spec_lib.ENGINE_VERSION,
+                "controller": dict(spec.controller),
+                "physics": dict(spec.physics),
+                "packages": {
+                    k: v for k, v in provenance.environment_meta().items() if k not in ("platform",)
+                },
+            },
+        }
+        engine.finalize(out, {**meta, "wall_time_s": wall, "report": rep})
+        paths = report.write_table2(df, out, **rep)
+        names = ", ".join(p.name for p in (paths.md, paths.csv, paths.png, paths.html))
         print(f"wrote {out}/results.parquet, run.json, {names}")
         print(paths.md.read_text())
 
@@ -223,16 +261,29 @@ def cmd_table2(args: argparse.Namespace) -> int:
     if err:
         return common.fail(err)
     try:
-        overrides: dict = {"seed": args.seed}
-        if args.terrains is None:
+        # A --config file is taken as written: an option overrides it only when given.
+        overrides: dict = {}
+        origin = {"seed": "--seed", "terrains": "--terrains"}
+        if args.seed is not None:
+            overrides["seed"] = args.seed
+        elif args.config is None:
+            overrides["seed"], origin["seed"] = 0, "default"
+        else:
+            origin["seed"] = args.config
+        if args.terrains is None and args.config is None:
             common.start_cluster(cluster, args)  # before JAX picks its backend
             import jax
 
             # The same command scales up where there is an accelerator. On a 2-core CPU
             # one terrain per experiment (8 rollouts) takes about 4.5 minutes, most of it
             # compiling; 16 take about an hour.
-            args.terrains = 1 if jax.default_backend() == "cpu" else 1000
-        overrides["terrains"] = args.terrains
+            cpu = jax.default_backend() == "cpu"
+            args.terrains = 1 if cpu else 1000
+            origin["terrains"] = f"default on {'a CPU' if cpu else 'an accelerator'}"
+        elif args.terrains is None:
+            origin["terrains"] = args.config
+        if args.terrains is not None:
+            overrides["terrains"] = args.terrains
         if args.gains is not None:
             # a preset stays a name; a file's set is inline, named after the file's stem
             overrides["gains"] = [gain_set_arg(args.gains).to_spec()]
@@ -245,6 +296,7 @@ def cmd_table2(args: argparse.Namespace) -> int:
         s = spec.load_sweep(args.config or "table2", overrides=overrides)
     except MjxLandingError as e:
         return common.fail(str(e))
+    print(f"seed {s.seed} ({origin['seed']}), terrains {s.terrains} ({origin['terrains']})")
     return _run(s, Path(args.out), args, "Table II: landing success on uneven terrain", cluster)
 
 
@@ -269,5 +321,5 @@ def cmd_report(args: argparse.Namespace) -> int:
         paths = report.rebuild_report(args.dir)
     except (FileNotFoundError, ValueError) as e:
         return common.fail(str(e))
-    print(f"wrote {paths.md}, {paths.csv}, {paths.png}")
+    print(f"wrote {paths.md}, {paths.csv}, {paths.png}, {paths.html}")
     return 0

@@ -191,11 +191,16 @@ def fig3(out: Path) -> Path:
 FIGURES = {"fig3": fig3, "fig5": fig5, "fig6": fig6, "fig7": fig7}
 
 
-def write_all(out: str | Path, which: list[str] | None = None) -> list[Path]:
+def write_all(
+    out: str | Path, which: list[str] | None = None, *, seed: int = 0, trial: int = 0
+) -> list[Path]:
+    """Write the figures ``which`` (default all) into ``out``; Fig. 7 walks the
+    Experiment 1 terrain of (``seed``, ``trial``)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for name in which or list(FIGURES):
         print(f"{name} ...", flush=True)
-        paths.append(FIGURES[name](out))
+        kw = {"seed": seed, "trial": trial} if name == "fig7" else {}
+        paths.append(FIGURES[name](out, **kw))
     return paths

@@ -1,0 +1,1 @@
+"""Looking at what a robot did: one rollout of a sweep re-simulated, plotted, filmed."""
