@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from mjx_landing.campaign import store
+from mjx_landing.campaign import lock, store
 from mjx_landing.campaign.jobs import check_chunk_size, check_worker, expand, worker_chunks
 from mjx_landing.campaign.provenance import environment_meta, git_commit
 from mjx_landing.campaign.spec import ENGINE_VERSION, SweepSpec
@@ -224,9 +224,16 @@ def run_chunks(
     ``compute_s``, ``elapsed_s`` and ``missing_chunks`` (the sweep's chunks, of every
     worker, still without a shard afterwards).
     """
-    t0 = time.perf_counter()
     pid, n_proc = check_worker(process_id, num_processes)
-    out = Path(out_dir)
+    with lock.hold(out_dir, pid, n_proc):
+        return _run_chunks(
+            spec, Path(out_dir), run_chunk, chunk_size, progress, command, pid, n_proc
+        )
+
+
+def _run_chunks(spec, out, run_chunk, chunk_size, progress, command, pid, n_proc) -> dict:
+    """`run_chunks` with the folder's lock held."""
+    t0 = time.perf_counter()
     lay = store.resolve(spec, out, chunk_size)
     mine = worker_chunks(len(lay.bounds), pid, n_proc)
     done = store.saved_chunks(out, spec, lay, mine)
@@ -330,6 +337,14 @@ def run_sweep(
     if dry_run:
         return _dry_run(spec, out, chunk_size, seconds_per_rollout, pid, n_proc)
 
+    with lock.hold(out, pid, n_proc):  # held until the results are written
+        return _run_and_finalize(spec, out, run_chunk, chunk_size, progress, meta, command,
+                                 pid, n_proc, finalize_when_complete, t0)  # fmt: skip
+
+
+def _run_and_finalize(spec, out, run_chunk, chunk_size, progress, meta, command, pid, n_proc,
+                      finalize_when_complete, t0):  # fmt: skip
+    """`run_sweep` past the dry run, with the folder's lock held."""
     info = run_chunks(
         spec, out, run_chunk, chunk_size=chunk_size, progress=progress, command=command,
         process_id=pid, num_processes=n_proc,

@@ -164,7 +164,6 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
     import jax
 
     from mjx_landing.campaign import spec as spec_lib
-    from mjx_landing.sim import rollout
     from mjx_landing.sim import runner as experiment
 
     on_gpu = jax.default_backend() != "cpu"
@@ -180,7 +179,6 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
         params=spec.physics_params(),
         experiments=spec.experiments,
     )
-    runner_rcfg = rollout.RolloutConfig()  # the runner's: no logs, default criteria
     settings = _settings_lines(spec)
     for label, text in settings.items():
         print(f"{label}: {text}", flush=True)
@@ -205,6 +203,9 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
     def finish(df):
         from mjx_landing.analysis import report  # only where the results are written
         from mjx_landing.campaign import provenance
+        from mjx_landing.sim import criteria, rollout
+
+        runner_rcfg = rollout.RolloutConfig()  # the runner's: no logs, default criteria
 
         wall = time.perf_counter() - t0
         # Everything the report says, kept in run.json: `report DIR` rebuilds the same files.
@@ -217,7 +218,7 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
                 "wall time [s]": round(wall, 1),
             },
             "settings": {
-                "success_criteria": experiment.success_criteria(runner_rcfg),
+                "success_criteria": criteria.success_criteria(runner_rcfg),
                 "success_criteria_tilt_deg": runner_rcfg.max_tilt_deg,
                 "engine_version": spec_lib.ENGINE_VERSION,
                 "controller": dict(spec.controller),

@@ -128,19 +128,6 @@ def experiments_share_program(spec) -> bool:
     return len(keys) == 1
 
 
-def success_criteria(rcfg: rollout.RolloutConfig | None = None) -> dict[str, str]:
-    """What each failure mode of a rollout means (`rollout.FAILURE_MODES` and the end of
-    the walk), with this configuration's thresholds: the report states them."""
-    r = rcfg or rollout.RolloutConfig()
-    return {
-        "nan": f"the state becomes non-finite or a joint speed exceeds {r.max_qvel:g} rad/s",
-        "fell": f"the pelvis drops below {100 * r.min_height_fraction:g} % of its standing height",
-        "tilt": f"the trunk (pelvis or torso) tilts more than {r.max_tilt_deg:g} deg",
-        "body_contact": "a body part other than the soles touches the ground",
-        "not_still": f"at the end the CoM still moves faster than {r.still_speed:g} m/s",
-    }
-
-
 def variant_batch(jobs: pd.DataFrame) -> ctl.VariantParams:
     """VariantParams with a leading axis over the jobs (numpy float64); a HAC row's
     gains are its `GAIN_COLUMNS` (a `GainSet`, checked), the others run without HAC."""
