@@ -27,7 +27,7 @@ import pandas as pd
 
 from mjx_landing.campaign import lock, store
 from mjx_landing.campaign.jobs import check_chunk_size, check_worker, expand, worker_chunks
-from mjx_landing.campaign.provenance import environment_meta, git_commit
+from mjx_landing.campaign.provenance import code_version, environment_meta, git_commit
 from mjx_landing.campaign.spec import ENGINE_VERSION, SweepSpec
 from mjx_landing.errors import MjxLandingError, is_out_of_memory
 
@@ -196,6 +196,10 @@ def _run_one(spec: SweepSpec, out: Path, lay: store.Layout, i: int, run_chunk: R
         "n_rows": len(merged),
         "seconds": seconds,
         "engine_version": ENGINE_VERSION,
+        # where the rows come from: a resumed folder may have been filled by several
+        "code_version": code_version(),
+        "host": platform.node(),
+        "device": getattr(run_chunk, "device_kind", None),
     }
     if n_proc > 1:
         info["process_id"] = pid

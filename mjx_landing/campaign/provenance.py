@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import functools
 import platform
 import subprocess
 from collections.abc import Iterable, Sequence
 from importlib import metadata
 from pathlib import Path
 
-__all__ = ["PACKAGE_ROOT", "environment_meta", "git_commit"]
+__all__ = ["PACKAGE_ROOT", "code_version", "environment_meta", "git_commit"]
 
 #: Repository root (for the git commit of a source checkout).
 PACKAGE_ROOT = Path(__file__).resolve().parents[2]
@@ -49,6 +50,15 @@ def _version(dist: str) -> str:
         return metadata.version(dist)
     except metadata.PackageNotFoundError:
         return "not installed"
+
+
+@functools.cache
+def code_version() -> str:
+    """``mjx-landing VERSION`` and, in a git checkout, its commit (``+g1a2b3c4``)."""
+    from mjx_landing import __version__
+
+    commit = git_commit()
+    return f"mjx-landing {__version__}" + (f"+g{commit}" if commit != "unknown" else "")
 
 
 def environment_meta(dists: Iterable[str] | None = None) -> dict[str, str]:

@@ -49,7 +49,14 @@ from mjx_landing.config.validate import is_int, is_name, is_number
 from mjx_landing.config.variants import MAX_HEEL_ANGLE_DEG, NO_GAINS, VARIANTS, parse_variant
 from mjx_landing.errors import InvalidConfig
 
-__all__ = ["ENGINE_VERSION", "Experiment", "SweepSpec", "load_sweep", "resolve_sweep_path"]
+__all__ = [
+    "ENGINE_VERSION",
+    "Experiment",
+    "SweepSpec",
+    "load_sweep",
+    "resolve_sweep_path",
+    "terrain_path",
+]
 
 #: Version of the job order, the folder layout and the defaults of what a sweep leaves
 #: unset (its [controller] and [physics] tables hold only what differs from them); part of
@@ -159,13 +166,29 @@ class SweepSpec:
         return settings.physics_params(dict(self.physics))
 
     @property
+    def inputs(self) -> dict[str, str]:
+        """A content hash of every file the run reads besides the sweep definition: its
+        terrain presets (``{"terrain exp2": "3f1c..."}``); a preset edited after a folder
+        was started changes the fingerprint, so the folder is not resumed with it."""
+        out = {}
+        for e in self.experiments:
+            p = terrain_path(e.terrain)
+            try:
+                out[f"terrain {e.terrain}"] = hashlib.sha256(p.read_bytes()).hexdigest()[:16]
+            except OSError:
+                out[f"terrain {e.terrain}"] = "missing"
+        return out
+
+    @property
     def fingerprint(self) -> str:
         """Hash of what determines the results: the spec less description and the chunk
-        layout (chunk size, mix_experiments), which a resumed sweep takes from its folder."""
+        layout (chunk size, mix_experiments), which a resumed sweep takes from its folder,
+        the content of the files it reads (`inputs`) and the engine version."""
         d = self.to_dict()
         d.pop("description", None)
         d.pop("chunk_size", None)
         d.pop("mix_experiments", None)
+        d["inputs"] = self.inputs
         d["engine_version"] = ENGINE_VERSION
         canon = json.dumps(d, sort_keys=True, separators=(",", ":"), allow_nan=False)
         return hashlib.sha256(canon.encode("utf-8")).hexdigest()[:16]
@@ -244,10 +267,15 @@ def _list_field(d: Mapping, key: str, src: str, default: list | None, hint: str)
     return list(v)
 
 
-def _terrain_ok(ref: str) -> bool:
+def terrain_path(ref: str) -> Path:
+    """The file of a terrain preset reference: a path, or a name in ``terrains/``."""
     if ref.endswith(".toml") or "/" in ref or "\\" in ref:
-        return Path(ref).is_file()
-    return (paths.terrains_dir() / f"{ref}.toml").is_file()
+        return Path(ref)
+    return paths.terrains_dir() / f"{ref}.toml"
+
+
+def _terrain_ok(ref: str) -> bool:
+    return terrain_path(ref).is_file()
 
 
 def _override_value(v: Any) -> Any:

@@ -21,6 +21,7 @@ several hosts sharing the folder never clash.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import sys
 from collections.abc import Mapping
@@ -53,6 +54,8 @@ __all__ = [
     "shard_path",
     "shard_present",
     "stored_spec",
+    "table_hash",
+    "what_changed",
     "write_results",
     "write_run_json",
     "write_shard",
@@ -111,6 +114,7 @@ def write_sweep_json(out: Path, spec: SweepSpec, chunk_size: int, n_rollouts: in
             "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
             "source": spec.source,
             "spec": spec.to_dict(),
+            "inputs": spec.inputs,
         },
     )
 
@@ -140,12 +144,30 @@ def _check_out_dir(out: Path) -> None:
         raise InvalidConfig(f"output {out} exists and is not a directory; use another --out.")
 
 
+def what_changed(stored: Mapping, spec: SweepSpec) -> list[str]:
+    """What differs between a folder's ``sweep.json`` and ``spec``: engine version, spec
+    fields, input files (names only)."""
+    changed = []
+    if stored.get("engine_version") != ENGINE_VERSION:
+        changed.append(f"engine version {stored.get('engine_version')} -> {ENGINE_VERSION}")
+    old, new = dict(stored.get("spec") or {}), spec.to_dict()
+    for k in ("description", "chunk_size", "mix_experiments"):  # not part of the fingerprint
+        old.pop(k, None)
+        new.pop(k, None)
+    changed += [f"field {k!r}" for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)]
+    old_in, new_in = dict(stored.get("inputs") or {}), spec.inputs
+    changed += [f"the content of {k}" for k in sorted(set(old_in) | set(new_in))
+                if k in old_in and old_in.get(k) != new_in.get(k)]  # fmt: skip
+    return changed
+
+
 def _refuse_other_sweep(out: Path, stored: dict | None, spec: SweepSpec) -> None:
     if stored is not None and stored.get("fingerprint") != spec.fingerprint:
+        what = what_changed(stored, spec)
         raise InvalidConfig(
-            f"{out} holds the results of a different sweep (name {stored.get('name')!r}, "
-            f"fingerprint {stored.get('fingerprint')}, this one {spec.name!r} "
-            f"{spec.fingerprint}); use another --out or delete it."
+            f"{out} holds the results of a different sweep (name {stored.get('name')!r}; "
+            f"changed: {', '.join(what) or 'the fingerprint'}); use another --out or "
+            "delete it."
         )
 
 
@@ -209,16 +231,28 @@ def shard_path(out: Path, i: int) -> Path:
     return out / "shards" / f"chunk_{i:05d}.parquet"
 
 
+def table_hash(table) -> str:
+    """sha256 of an Arrow table's rows (pandas' per-row hashes of its values, in order,
+    and the column names): equal for equal data however Arrow lays out its buffers."""
+    df = table.to_pandas()
+    rows = pd.util.hash_pandas_object(df, index=False).to_numpy()
+    h = hashlib.sha256("\x1f".join(map(str, df.columns)).encode("utf-8"))
+    h.update(rows.tobytes())
+    return h.hexdigest()
+
+
 def write_shard(path: Path, df: pd.DataFrame, info: Mapping[str, Any]) -> None:
-    """Write a chunk's rows atomically, ``info`` in the schema metadata."""
+    """Write a chunk's rows atomically, ``info`` and the hash of the rows in the schema
+    metadata, with parquet page checksums: a damaged shard is detected, not read."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     table = pa.Table.from_pandas(df, preserve_index=False)
     md = dict(table.schema.metadata or {})
-    md[_SHARD_KEY] = json.dumps(dict(info), default=json_default).encode("utf-8")
+    info = {**dict(info), "sha256": table_hash(table)}
+    md[_SHARD_KEY] = json.dumps(info, default=json_default).encode("utf-8")
     table = table.replace_schema_metadata(md)
-    atomic_write(path, lambda f: pq.write_table(table, f))
+    atomic_write(path, lambda f: pq.write_table(table, f, write_page_checksum=True))
 
 
 def read_shard(path: Path, fingerprint: str, chunk: int, job_ids: np.ndarray):
@@ -228,9 +262,11 @@ def read_shard(path: Path, fingerprint: str, chunk: int, job_ids: np.ndarray):
     if not path.is_file():
         return None
     try:
-        table = pq.read_table(path)
+        table = pq.read_table(path, page_checksum_verification=True)
         info = json.loads((table.schema.metadata or {})[_SHARD_KEY])
         jobs = np.asarray(table.column("job").to_numpy(), dtype=np.int64)
+        if info.get("sha256") != table_hash(table):
+            return None  # damaged on disk: recomputed
     except Exception:  # any unreadable or partial shard is recomputed
         return None
     if info.get("fingerprint") != fingerprint or info.get("chunk") != chunk:

@@ -232,6 +232,13 @@ class ChunkRunner:
         # the program the last chunk ran on (its plan, tile layout, model)
         self.last_program: ChunkProgram | None = None
 
+    @property
+    def device_kind(self) -> str:
+        """``platform:kind x count`` of the devices the batch runs on (shards record it)."""
+        d = self.devices[0]
+        n = len(self.devices)
+        return f"{d.platform}:{d.device_kind}" + (f" x {n}" if n > 1 else "")
+
     def programs(self) -> list[ChunkProgram]:
         """The programs compiled so far (one per distinct terrain structure)."""
         return list(self._cache.values())

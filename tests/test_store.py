@@ -1,0 +1,80 @@
+"""The result store trusts only what it can check: a terrain preset edited after a folder
+was started changes the fingerprint (and the refusal names it), a damaged shard is never
+read with changed data, and each shard records where its rows come from."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+from test_sweep import fake_metrics
+
+from mjx_landing import campaign
+from mjx_landing.campaign import store
+from mjx_landing.config import paths
+from mjx_landing.errors import InvalidConfig
+
+
+def _spec(terrain: str):
+    return campaign.SweepSpec.from_dict(
+        {
+            "name": "store",
+            "seed": 0,
+            "terrains": 2,
+            "variants": ["FF", "HS+HAC"],
+            "experiments": [{"name": "e", "terrain": terrain}],
+            "chunk_size": 2,
+        }  # fmt: skip
+    )
+
+
+def test_an_edited_terrain_preset_is_refused_on_resume(tmp_path):
+    preset = tmp_path / "mine.toml"
+    shutil.copy(paths.terrains_dir() / "exp1.toml", preset)
+    out = tmp_path / "out"
+    campaign.run_sweep(_spec(str(preset)), out, fake_metrics, progress=False)
+    assert json.loads((out / "sweep.json").read_text())["inputs"] == _spec(str(preset)).inputs
+    text = preset.read_text().replace("height_range = [0.0, 0.012]", "height_range = [0.0, 0.06]")
+    assert text != preset.read_text()
+    preset.write_text(text)
+    with pytest.raises(InvalidConfig, match=f"changed: the content of terrain {preset}"):
+        campaign.run_sweep(_spec(str(preset)), out, fake_metrics, progress=False)
+
+
+def test_shards_record_their_origin(tmp_path):
+    out = tmp_path / "out"
+    campaign.run_sweep(_spec("exp1"), out, fake_metrics, progress=False)
+    import pyarrow.parquet as pq
+
+    md = pq.read_schema(store.shard_path(out, 0)).metadata
+    info = json.loads(md[b"mjx_landing.shard"])
+    assert info["code_version"].startswith("mjx-landing ")
+    assert info["host"] and len(info["sha256"]) == 64
+    assert info["fingerprint"] == _spec("exp1").fingerprint
+
+
+def test_a_damaged_shard_is_never_read_with_changed_data(tmp_path):
+    spec = _spec("exp1")
+    jobs = campaign.expand(spec).iloc[:2]
+    df = jobs.merge(fake_metrics(jobs), on="job")
+    path = tmp_path / "chunk.parquet"
+    store.write_shard(path, df, {"fingerprint": spec.fingerprint, "chunk": 0, "n_rows": 2})
+    good = path.read_bytes()
+    ref, _ = store.read_shard(path, spec.fingerprint, 0, np.array([0, 1]))
+    ref = ref.to_pandas()
+    rng = np.random.default_rng(0)
+    accepted_changed = 0
+    for pos in rng.choice(len(good), size=min(600, len(good)), replace=False):
+        bad = bytearray(good)
+        bad[pos] ^= 1 << int(rng.integers(8))
+        path.write_bytes(bytes(bad))
+        got = store.read_shard(path, spec.fingerprint, 0, np.array([0, 1]))
+        if got is not None:
+            try:
+                pd.testing.assert_frame_equal(got[0].to_pandas(), ref)
+            except AssertionError:
+                accepted_changed += 1
+    assert accepted_changed == 0
