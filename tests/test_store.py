@@ -78,3 +78,49 @@ def test_a_damaged_shard_is_never_read_with_changed_data(tmp_path):
             except AssertionError:
                 accepted_changed += 1
     assert accepted_changed == 0
+
+
+def _finished(tmp_path):
+    out = tmp_path / "out"
+    campaign.run_sweep(_spec("exp1"), out, fake_metrics, progress=False)
+    return out
+
+
+def test_report_refuses_foreign_damaged_partial_and_doe_folders(tmp_path, capsys):
+    from mjx_landing import cli
+
+    out = _finished(tmp_path)
+    assert cli.main(["report", str(out)]) == 0
+    capsys.readouterr()
+    # a shard of another sweep dropped in
+    other = tmp_path / "other"
+    campaign.run_sweep(_spec("exp2"), other, fake_metrics, progress=False)
+    shutil.copy(store.shard_path(other, 0), out / "shards" / "chunk_00099.parquet")
+    assert cli.main(["report", str(out)]) == 2
+    assert "not shards of this sweep (chunk_00099.parquet)" in capsys.readouterr().err
+    (out / "shards" / "chunk_00099.parquet").unlink()
+    # a flipped byte in a shard's data
+    p = store.shard_path(out, 1)
+    good = p.read_bytes()
+    spec, ids = _spec("exp1"), campaign.expand(_spec("exp1"))["job"].to_numpy()[2:4]
+    for pos in range(len(good) // 4, len(good)):  # the first flip the checks catch
+        raw = bytearray(good)
+        raw[pos] ^= 0x10
+        p.write_bytes(bytes(raw))
+        if store.read_shard(p, spec.fingerprint, 1, ids) is None:
+            break
+    assert cli.main(["report", str(out)]) == 2
+    assert "chunk_00001.parquet" in capsys.readouterr().err
+    # a partial folder: refused, or reported as partial in its first line
+    p.unlink()
+    assert cli.main(["report", str(out)]) == 2
+    assert "1 of 2 chunk(s) have no shard" in capsys.readouterr().err
+    assert cli.main(["report", str(out), "--partial"]) == 0
+    first = (out / "table2.md").read_text().splitlines()[0]
+    assert first.startswith("# PARTIAL (1 of 2 chunks)")
+    # a DOE folder is not a Table II
+    doe = tmp_path / "doe"
+    (doe / "design").mkdir(parents=True)
+    (doe / "doe.json").write_text("{}")
+    assert cli.main(["report", str(doe)]) == 2
+    assert "design-of-experiments folder" in capsys.readouterr().err

@@ -392,6 +392,7 @@ def rebuild_report(
     alpha: float = 0.05,
     title: str | None = None,
     bins: int | Sequence[float] = 5,
+    results: pd.DataFrame | None = None,
 ) -> ReportPaths:
     """Re-read the results saved in ``out_dir`` and rewrite its report files.
 
@@ -399,10 +400,11 @@ def rebuild_report(
     Results: see :func:`load_results`. Title, metadata and settings: the ``report`` record
     that the run kept in ``run.json``, so a finished folder is rebuilt to the same files;
     else ``meta.json`` beside the results if present (a JSON object; its ``title`` key, if
-    any, is the default title).
+    any, is the default title). ``results``: the table to report instead of reading it
+    (e.g. the shards as checked one by one).
     """
     out = Path(out_dir)
-    df = load_results(out)
+    df = load_results(out) if results is None else results
     target = out if out.is_dir() else out.parent
     meta = settings = None
     stored_title = None

@@ -40,6 +40,8 @@ from mjx_landing.errors import InvalidConfig
 __all__ = [
     "FORMAT",
     "Layout",
+    "Audit",
+    "audit",
     "check_engine",
     "collect_shards",
     "has_shards",
@@ -343,6 +345,57 @@ def collect_shards(out: Path, spec: SweepSpec, jobs: pd.DataFrame):
         )
     table = pa.concat_tables(tables, promote_options="permissive").sort_by("job")
     return table, len(tables), compute_s
+
+
+class Audit(NamedTuple):
+    """What a finished (or partial) folder holds, checked shard by shard."""
+
+    spec: SweepSpec
+    stored: dict
+    n_chunks: int
+    missing: list[int]
+    """Chunks without a valid shard of this sweep."""
+    foreign: list[str]
+    """Files in ``shards/`` that are not a valid shard of this sweep (another sweep's,
+    damaged, or no shard at all)."""
+    table: Any
+    """The valid shards' rows as one Arrow table sorted by job (None if there are none)."""
+
+
+def audit(out: str | Path) -> Audit:
+    """Check a result folder before reporting it: its ``sweep.json``, the fingerprint and
+    rows of every shard, completeness, and files that do not belong. `InvalidConfig` for a
+    folder that is no sweep folder (a DOE folder, say)."""
+    import pyarrow as pa
+
+    out = Path(out)
+    if not (out / "sweep.json").is_file():
+        if (out / "doe.json").is_file() or (out / "design").is_dir():
+            raise InvalidConfig(
+                f"{out} is a design-of-experiments folder, not a sweep: its report is "
+                "doe.md, which `mjx-landing doe` with the same arguments rebuilds."
+            )
+        raise InvalidConfig(f"{out} holds no sweep.json; give the output folder of a sweep.")
+    stored, spec = stored_spec(out)
+    check_engine(out, stored, spec)
+    jobs = expand(spec, chunk_size=check_chunk_size(stored.get("chunk_size")))
+    bounds = chunk_bounds(jobs)
+    job_ids = jobs["job"].to_numpy()
+    tables, missing, valid = [], [], set()
+    for i, (a, b) in enumerate(bounds):
+        got = read_shard(shard_path(out, i), spec.fingerprint, i, job_ids[a:b])
+        if got is None:
+            missing.append(i)
+        else:
+            tables.append(got[0].replace_schema_metadata(None))
+            valid.add(shard_path(out, i).name)
+    shards = out / "shards"
+    files = sorted(p.name for p in shards.iterdir()) if shards.is_dir() else []
+    foreign = [f for f in files if f not in valid and not f.startswith(".")]
+    table = (
+        pa.concat_tables(tables, promote_options="permissive").sort_by("job") if tables else None
+    )
+    return Audit(spec, stored, len(bounds), missing, foreign, table)
 
 
 # --------------------------------------------------------------------------- results

@@ -64,8 +64,15 @@ def add_parser(subparsers) -> None:
 
 def add_report_parser(subparsers) -> None:
     """Add the ``report`` subcommand to ``subparsers``."""
-    p = subparsers.add_parser("report", help="rebuild table2.md/csv/png from a sweep's results")
+    p = subparsers.add_parser(
+        "report", help="rebuild table2.md/csv/png and report.html from a sweep's results"
+    )
     p.add_argument("dir", help="a sweep output directory")
+    p.add_argument(
+        "--partial", action="store_true",
+        help="report a sweep that is not complete yet (its first line says so); default: "
+        "refuse it",
+    )  # fmt: skip
     p.set_defaults(func=cmd_report)
 
 
@@ -317,9 +324,33 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     from mjx_landing.analysis import report
+    from mjx_landing.campaign import store
 
+    out = Path(args.dir)
     try:
-        paths = report.rebuild_report(args.dir)
+        a = store.audit(out)
+        if a.foreign:
+            return common.fail(
+                f"{out / 'shards'} holds {len(a.foreign)} file(s) that are not shards of this "
+                f"sweep ({', '.join(a.foreign[:3])}{' ...' if len(a.foreign) > 3 else ''}): "
+                "another sweep's, damaged, or stray; move them out and run report again."
+            )
+        if a.missing and not args.partial:
+            return common.fail(
+                f"{out} is not complete: {len(a.missing)} of {a.n_chunks} chunk(s) have no "
+                "shard; run the sweep command again to finish it, or report it as it is "
+                "with --partial."
+            )
+        if a.missing:
+            if a.table is None:
+                return common.fail(f"{out} has no finished chunk yet; nothing to report.")
+            title = (
+                f"PARTIAL ({a.n_chunks - len(a.missing)} of {a.n_chunks} chunks): "
+                f"{a.stored.get('name', 'sweep')}"
+            )
+            paths = report.write_table2(a.table.to_pandas(), out, title=title)
+        else:
+            paths = report.rebuild_report(out, results=a.table.to_pandas())
     except (FileNotFoundError, ValueError) as e:
         return common.fail(str(e))
     print(f"wrote {paths.md}, {paths.csv}, {paths.png}, {paths.html}")
