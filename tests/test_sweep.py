@@ -411,10 +411,13 @@ def test_dry_run_writes_nothing_and_reports_counts(spec, tmp_path, capsys):
 @pytest.mark.parametrize(
     "change, words",
     [
-        ({"terrains": 0}, ["'terrains'", "integer > 0", "got 0"]),
+        ({"terrains": 0}, ["'terrains'", "integer within 1..10000000", "got 0"]),
+        ({"terrains": 10**9}, ["'terrains'", "integer within 1..10000000", "got 1000000000"]),
+        ({"seed": 10**20}, ["'seed'", "within 0..4294967295"]),
+        ({"steps": 10**6}, ["'steps'", "within 1..200"]),
         ({"terrains": -3}, ["'terrains'", "got -3"]),
         ({"terrains": 2.5}, ["'terrains'", "integer"]),
-        ({"seed": -1}, ["'seed'", ">= 0"]),
+        ({"seed": -1}, ["'seed'", "within 0..4294967295"]),
         ({"steps": 0}, ["'steps'"]),
         ({"chunk_size": 0}, ["'chunk_size'"]),
         ({"mix_experiments": "yes"}, ["'mix_experiments'", "true or false"]),

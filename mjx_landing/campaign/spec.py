@@ -250,11 +250,21 @@ def _fail(source: str, msg: str) -> InvalidConfig:
     return InvalidConfig(f"{source}: {msg}")
 
 
-def _int_field(d: Mapping, key: str, src: str, default: int | None, lo: int, what: str) -> int:
+#: Upper bounds of a sweep's counts: far above any run that fits a machine, low enough
+#: that a typo (10**9 terrains, 10**6 steps) is one sentence, not a MemoryError later.
+MAX_SEED = 2**32 - 1
+MAX_TERRAINS = 10_000_000
+MAX_STEPS = 200
+MAX_CHUNK = 1_048_576
+MAX_ROLLOUTS = 50_000_000
+
+
+def _int_field(
+    d: Mapping, key: str, src: str, default: int | None, lo: int, what: str, hi: int
+) -> int:
     v = d.get(key, default)
-    if not is_int(v) or v < lo:
-        bound = "> 0" if lo == 1 else f">= {lo}"
-        raise _fail(src, f"field '{key}' must be an integer {bound} ({what}), got {v!r}.")
+    if not is_int(v) or not lo <= v <= hi:
+        raise _fail(src, f"field '{key}' must be an integer within {lo}..{hi} ({what}), got {v!r}.")
     return int(v)
 
 
@@ -439,10 +449,10 @@ def _parse(d: Mapping[str, Any], src: str) -> SweepSpec:
     description = d.get("description", "")
     if not isinstance(description, str):
         raise _fail(src, f"field 'description' must be a string, got {description!r}.")
-    seed = _int_field(d, "seed", src, None, 0, "master seed of the terrain draws")
-    n = _int_field(d, "terrains", src, None, 1, "terrain trials per experiment")
-    steps = _int_field(d, "steps", src, 10, 1, "walking steps per rollout")
-    chunk = _int_field(d, "chunk_size", src, 64, 1, "rollouts per chunk")
+    seed = _int_field(d, "seed", src, None, 0, "master seed of the terrain draws", MAX_SEED)
+    n = _int_field(d, "terrains", src, None, 1, "terrain trials per experiment", MAX_TERRAINS)
+    steps = _int_field(d, "steps", src, 10, 1, "walking steps per rollout", MAX_STEPS)
+    chunk = _int_field(d, "chunk_size", src, 64, 1, "rollouts per chunk", MAX_CHUNK)
     mix = d.get("mix_experiments", False)
     if not isinstance(mix, bool):
         raise _fail(src, f"field 'mix_experiments' must be true or false, got {mix!r}.")

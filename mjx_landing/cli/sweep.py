@@ -158,8 +158,14 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
     import time
 
     from mjx_landing.campaign import engine, jobs, workers
+    from mjx_landing.campaign import spec as spec_lib
 
     n, pid = cluster.num_processes, cluster.process_id
+    if spec.n_rollouts > spec_lib.MAX_ROLLOUTS:
+        return common.fail(
+            f"the sweep has {spec.n_rollouts:,} rollouts, more than {spec_lib.MAX_ROLLOUTS:,}; "
+            "lower its terrains or split it into several sweeps."
+        )
     if args.dry_run:
         spec = _dry_run_spec(spec, out, args)
         engine.run_sweep(
@@ -170,7 +176,6 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
     common.start_cluster(cluster, args)
     import jax
 
-    from mjx_landing.campaign import spec as spec_lib
     from mjx_landing.sim import runner as experiment
 
     on_gpu = jax.default_backend() != "cpu"
@@ -258,11 +263,20 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
     return 0
 
 
+def _estimate_error(args: argparse.Namespace) -> str | None:
+    est = getattr(args, "estimate", None)
+    if est is not None and not 0 < est < 1e9:
+        return f"--estimate must be a positive number of seconds per rollout, got {est!r}."
+    return None
+
+
 def cmd_table2(args: argparse.Namespace) -> int:
     from mjx_landing.campaign import settings, spec
     from mjx_landing.config.gains import gain_set_arg
     from mjx_landing.errors import MjxLandingError
 
+    if err := _estimate_error(args):
+        return common.fail(err)
     if args.terrains is not None and args.terrains <= 0:
         return common.fail(f"--terrains must be a positive integer, got {args.terrains}.")
     cluster, err = common.cluster(args)
@@ -313,7 +327,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from mjx_landing.errors import MjxLandingError
 
     cluster, err = common.cluster(args)
-    if err:
+    if err or (err := _estimate_error(args)):
         return common.fail(err)
     try:
         s = spec.load_sweep(args.file)
