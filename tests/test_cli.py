@@ -243,3 +243,20 @@ def test_dry_run_checks_terrain_presets(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "experiment 'e'" in err and "height_range" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_compile_cache_only_in_a_private_folder(tmp_path, monkeypatch, capsys):
+    """The cache holds executables later runs load: a folder others can write is refused."""
+    from mjx_landing.cli import common
+
+    ok = tmp_path / "mine"
+    assert common.private_dir_error(ok) is None
+    assert ok.stat().st_mode & 0o777 == 0o700
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    assert "writable by other users" in common.private_dir_error(shared)
+    monkeypatch.setenv("MJX_LANDING_CACHE_DIR", str(shared))
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+    common.enable_compile_cache()
+    assert "compile cache off" in capsys.readouterr().err

@@ -412,3 +412,26 @@ def test_auto_batch_size_from_device_memory():
     assert experiment.auto_batch_size(Dev({"bytes_limit": 2 * 3000 * per})) == 2048
     assert experiment.auto_batch_size(Dev({"bytes_limit": 2 * per})) == 1
     assert experiment.auto_batch_size(Dev(None), cap=512) == 512
+
+
+def test_coordinator_binds_to_the_given_address(monkeypatch):
+    """JAX's coordination service has no authentication: it must listen only on the
+    address the workers were given (loopback for a local cluster), not on every
+    interface; a worker that cannot join says so in one sentence."""
+    import jax
+
+    from mjx_landing.campaign import workers
+
+    seen = {}
+
+    def fake_init(**kw):
+        seen.update(kw)
+        raise RuntimeError("DEADLINE_EXCEEDED: barrier timed out")
+
+    monkeypatch.setattr(jax.distributed, "is_initialized", lambda: False)
+    monkeypatch.setattr(jax.distributed, "initialize", fake_init)
+    c = workers.Cluster(2, 1, "127.0.0.1:8476")
+    with pytest.raises(workers.ClusterError, match="could not join the coordinator at 127.0.0.1"):
+        workers.init_distributed(c)
+    assert seen["coordinator_bind_address"] == "127.0.0.1:8476"
+    assert seen["initialization_timeout"] == workers.INIT_TIMEOUT_S

@@ -27,6 +27,8 @@ from mjx_landing.errors import MjxLandingError
 
 __all__ = ["Cluster", "ClusterError", "cluster_error", "init_distributed", "run_sweep_worker"]
 
+#: How long a worker waits for all workers to join the coordinator, in seconds.
+INIT_TIMEOUT_S = 300
 #: How long a worker waits at a meeting point for the others (the longest a worker's
 #: share of a sweep may take beyond the fastest one's), in seconds.
 DEFAULT_BARRIER_TIMEOUT_S = 7 * 24 * 3600
@@ -88,12 +90,25 @@ def init_distributed(c: Cluster, **kw: Any) -> None:
     err = cluster_error(c)
     if err:
         raise ValueError(err)
-    jax.distributed.initialize(
-        coordinator_address=c.coordinator,
-        num_processes=c.num_processes,
-        process_id=c.process_id,
-        **kw,
-    )
+    # JAX's coordination service has no authentication. By default it listens on every
+    # interface; bind it to the address the workers were given (loopback for a cluster
+    # on one host), so it is reachable only where the workers reach it.
+    kw.setdefault("coordinator_bind_address", c.coordinator)
+    kw.setdefault("initialization_timeout", INIT_TIMEOUT_S)
+    try:
+        jax.distributed.initialize(
+            coordinator_address=c.coordinator,
+            num_processes=c.num_processes,
+            process_id=c.process_id,
+            **kw,
+        )
+    except Exception as e:  # JAX's runtime error: one sentence says what to check
+        raise ClusterError(
+            f"worker {c.process_id} of {c.num_processes} could not join the coordinator at "
+            f"{c.coordinator} within {kw['initialization_timeout']} s ({type(e).__name__}); "
+            "start every worker with the same --coordinator and --num-processes, and a "
+            "distinct --process-id."
+        ) from None
 
 
 def _client():

@@ -20,6 +20,7 @@ __all__ = [
     "device_kind",
     "enable_compile_cache",
     "fail",
+    "private_dir_error",
     "start_cluster",
 ]
 
@@ -90,6 +91,25 @@ def compile_cache_dir() -> str | None:
     return str(Path(base) / "mjx-landing" / "xla")
 
 
+def private_dir_error(path: Path) -> str | None:
+    """Why ``path`` may not hold compiled programs, or None after making sure it exists
+    and only its owner can write it. The cache holds executables that later runs load and
+    run: a folder others can write to would let them plant code in those runs."""
+    try:
+        path.mkdir(parents=True, exist_ok=True, mode=0o700)
+        st = path.stat()
+    except OSError as e:
+        return f"{path} cannot be created ({e.strerror})."
+    if st.st_uid != os.getuid():
+        return f"{path} belongs to another user; set MJX_LANDING_CACHE_DIR to a folder of yours."
+    if st.st_mode & 0o022:
+        return (
+            f"{path} is writable by other users (mode {st.st_mode & 0o777:o}); "
+            f"run `chmod go-w {path}` or set MJX_LANDING_CACHE_DIR to a private folder."
+        )
+    return None
+
+
 def enable_compile_cache() -> None:
     """JAX's persistent compilation cache, keyed by the program: a rerun, a resumed sweep,
     or a second experiment whose terrain has the same structure (exp1 after exp2, a
@@ -97,6 +117,10 @@ def enable_compile_cache() -> None:
     a GPU). Only programs that took a second or more to compile are stored."""
     path = compile_cache_dir()
     if not path:
+        return
+    why = private_dir_error(Path(path))
+    if why:
+        print(f"mjx-landing: note: compile cache off: {why}", file=sys.stderr)
         return
     if "jax" in sys.modules:  # already imported (a caller's process): set it live
         import jax
