@@ -50,3 +50,16 @@ def test_no_active_progress_is_silent_and_lines_are_rate_limited(capsys):
         jax.block_until_ready(_walk(True)(x))
     assert p.reports == 3 and p.lines == 1  # a log gets the first line, then one per hour
     assert progress.active() is None
+
+
+def test_heartbeat_prints_while_a_block_runs():
+    import time
+
+    buf = io.StringIO()
+    with progress.heartbeat("compiling", every_s=0.05, stream=buf):
+        time.sleep(0.3)
+    lines = buf.getvalue().splitlines()
+    assert len(lines) >= 3 and all(line.startswith("compiling ... ") for line in lines)
+    n = len(lines)
+    time.sleep(0.15)
+    assert len(buf.getvalue().splitlines()) == n  # stopped with the block

@@ -15,6 +15,7 @@ metrics stay bit for bit what they were.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 import threading
@@ -23,7 +24,7 @@ from typing import TextIO
 
 import numpy as np
 
-__all__ = ["LINE_EVERY_S", "PERIOD_TICKS", "Progress", "active", "report"]
+__all__ = ["LINE_EVERY_S", "PERIOD_TICKS", "Progress", "active", "heartbeat", "report"]
 
 #: Control ticks (1 kHz) between two reports: one simulated second.
 PERIOD_TICKS = 1000
@@ -120,6 +121,29 @@ class Progress:
             self._last_line = now
             self.lines += 1
             print(self.status(), file=self.stream, flush=True)
+
+
+@contextlib.contextmanager
+def heartbeat(what: str, *, enabled: bool = True, every_s: float = 30.0, stream=None):
+    """While the block runs (a compile, say: minutes without output), print
+    ``what ... N s`` every ``every_s`` seconds, so a log shows the run is alive."""
+    stream = stream or sys.stderr
+    done = threading.Event()
+    t0 = time.perf_counter()
+
+    def beat():
+        while not done.wait(every_s):
+            print(f"{what} ... {time.perf_counter() - t0:.0f} s", file=stream, flush=True)
+
+    th = threading.Thread(target=beat, daemon=True) if enabled else None
+    if th is not None:
+        th.start()
+    try:
+        yield
+    finally:
+        done.set()
+        if th is not None:
+            th.join()
 
 
 def active() -> Progress | None:

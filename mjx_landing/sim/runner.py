@@ -20,6 +20,7 @@ then the chunk size rounded up to a multiple of the device count, the chunk padd
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from collections.abc import Iterable, Mapping
@@ -35,7 +36,7 @@ from mjx_landing.config import gains as gains_lib
 from mjx_landing.control import controller as ctl
 from mjx_landing.errors import InvalidConfig
 from mjx_landing.plant import terrain as terrain_lib
-from mjx_landing.sim import rollout, sharding
+from mjx_landing.sim import progress, rollout, sharding
 from mjx_landing.sim.walk import WalkSetup
 
 
@@ -307,7 +308,8 @@ class ChunkRunner:
                 f"compiling the batched rollout ({B} rollouts, {preset.name}{on}) ...", flush=True
             )
         t0 = time.perf_counter()
-        compiled = fn.lower(mx_b, d0, sched, vp).compile()
+        with progress.heartbeat("compiling", enabled=self.verbose):
+            compiled = fn.lower(mx_b, d0, sched, vp).compile()
         c = ChunkProgram(
             setup, mx, layout, ids, preset, compiled, sched, d0, in_axes,
             time.perf_counter() - t0, shardings, key[0],
@@ -392,7 +394,11 @@ class ChunkRunner:
             mx_b, vp = jax.device_put((mx_b, vp), self.devices[0])
         else:
             mx_b, vp = jax.device_put((mx_b, vp), (c.shardings[0], c.shardings[3]))
-        met, log, _ = jax.block_until_ready(c.fn(mx_b, c.d0, c.sched, vp))
+        sim_s = float(np.shape(c.sched.com_pos)[0]) / 1000.0  # control ticks at 1 kHz
+        label = f"{jobs['experiment'].iloc[0]} chunk {int(jobs['chunk'].iloc[0])}" if (
+            "chunk" in jobs.columns) else "chunk"  # fmt: skip
+        with progress.Progress(n, sim_s, label) if self.verbose else contextlib.nullcontext():
+            met, log, _ = jax.block_until_ready(c.fn(mx_b, c.d0, c.sched, vp))
         met = jax.tree_util.tree_map(np.asarray, met)
         self.last_logs = log if self.log_every else None
         rows = []
