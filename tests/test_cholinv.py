@@ -44,7 +44,7 @@ def pallas(A, kernel=None):
 
 
 def xla(A):
-    return qpm._inv_factor(jnp.asarray(A), "xla")
+    return qpm.inv_factor(jnp.asarray(A), "xla")
 
 
 @pytest.mark.parametrize(
@@ -123,7 +123,7 @@ def test_qp_with_the_kernel_meets_the_float32_target(split, n_stance):
     )
     for x_p, ref in zip(np.asarray(x), refs, strict=True):
         assert np.all(np.isfinite(x_p))
-        assert qpp.relative_error(x_p, ref.x) <= 1e-3  # test_qp.F32_REL_TOL: the target
+        assert qpp.relative_error(x_p, ref.x) <= 1e-3  # test_qp.F32_REL_TOL: the solver's target
 
 
 def as_dtype(p, dtype):
@@ -168,7 +168,7 @@ def test_auto_is_the_kernel_for_float32_on_a_gpu_and_xla_otherwise():
         assert qpm.resolve_factor(f, jnp.float32) == f
     assert wbc.WBCConfig().qp_factor == "auto"
     assert "qp_factor" not in wbc.WBCConfig().changed()
-    assert wbc._qp_settings(wbc.WBCConfig(), 28).factor == "auto"
+    assert wbc.qp_settings(wbc.WBCConfig(), 28).factor == "auto"
     # On this backend auto computes what its resolution computes: the same program.
     p = as_f32(qpp.wbc_like_problem(np.random.default_rng(2), 2))
 

@@ -5,8 +5,8 @@ tests share a dozen compiled solvers: the controller-shaped problems run at thei
 shapes for the headline float32 test, and everything else (qpsolvers' sample problems,
 degenerate problems, torque limits, warm starts, gradients) is embedded in one common
 padded shape `U` (extra fixed variables, zero equality rows, absent inequality rows --
-itself a test of those) and solved in vmapped batches. The solver's private `_solve(...,
-trace=True)` returns the Solution after every iteration count from one compile.
+itself a test of those) and solved in vmapped batches. `solve_with_history` returns the
+Solution after every iteration count from one compile.
 Float64 runs inside `jax.enable_x64(True)`, so other test modules are unaffected.
 """
 
@@ -27,11 +27,11 @@ from mjx_landing.control import qp as qpm
 # ----------------------------------------------------------------------- tolerances
 # All tolerances live here.
 F32_REL_TOL = 1e-3
-"""|x - x_ref| / |x_ref| in float32 at DEFAULT_ITERATIONS: the issue's target. Measured
+"""|x - x_ref| / |x_ref| in float32 at DEFAULT_ITERATIONS: the solver's target. Measured
 worst on 600 controller-shaped problems: 9e-5; the float32 floor (eps 1.2e-7 times the
 ~1e2..1e3 sensitivity of the contact forces to the data) is ~1e-5."""
 F64_REL_TOL = 1e-6
-"""Same in float64 at FLOAT64_ITERATIONS: the issue's target (measured worst 3e-8; the
+"""Same in float64 at FLOAT64_ITERATIONS: the solver's target (measured worst 3e-8; the
 two references themselves, proxqp at 1e-12 and quadprog, agree to ~5e-9)."""
 KNOWN_X_TOL = 1e-6
 """qpsolvers' hard-coded sample solutions are printed with ~8 significant digits
@@ -65,10 +65,10 @@ def solve_batch(qp, iterations=qpm.DEFAULT_ITERATIONS):
 @functools.partial(jax.jit, static_argnames=("iterations",))
 def trace_batch(qp, warm=None, iterations=qpm.DEFAULT_ITERATIONS):
     """(final Solution, Solution after 0, 1, ..., iterations iterations) for a batch."""
-    settings = qpm.Settings()
+    kw = dict(iterations=iterations, settings=qpm.Settings())
     if warm is None:
-        return jax.vmap(lambda p: qpm._solve(p, iterations, None, settings, trace=True))(qp)
-    return jax.vmap(lambda p, w: qpm._solve(p, iterations, w, settings, trace=True))(qp, warm)
+        return jax.vmap(lambda p: qpm.solve_with_history(p, **kw))(qp)
+    return jax.vmap(lambda p, w: qpm.solve_with_history(p, warm_start=w, **kw))(qp, warm)
 
 
 solve_one = jax.jit(qpm.solve, static_argnames=("iterations",))
@@ -328,7 +328,9 @@ def test_gradients_match_finite_differences():
         qp = as_jax(qpp.pad_problem(qp0, *U), F64)
 
         def loss(q, b, sel):
-            _, hist = qpm._solve(qp._replace(q=q, b=b), GRAD_ITERATIONS, None, qpm.Settings(), True)
+            _, hist = qpm.solve_with_history(
+                qp._replace(q=q, b=b), iterations=GRAD_ITERATIONS, settings=qpm.Settings()
+            )
             return jnp.dot(sel, hist.x @ w), hist.x[-1]
 
         vg = jax.jit(jax.vmap(jax.value_and_grad(loss, argnums=(0, 1), has_aux=True)))

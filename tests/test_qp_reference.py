@@ -1,7 +1,7 @@
 """The unrolled QP solver against qpsolvers (float64 proxqp), on controller-shaped QPs.
 
 Tolerances (one place):
-- F32_REL: the issue's 1e-3 relative error in float32 at the default iteration count.
+- F32_REL: the solver's target, 1e-3 relative error in float32 at the default iteration count.
 - F64_REL: 1e-6 in float64 at qp.FLOAT64_ITERATIONS.
 - BATCH_RTOL: vmap vs a loop runs the same float32 algorithm, but XLA's batched and
   unbatched Cholesky/matmul kernels sum in different orders; amplified by the KKT

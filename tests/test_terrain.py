@@ -359,26 +359,26 @@ def test_experiments_1_and_2_share_one_chunk_program():
     mix them (``mix_experiments``); each job still draws from its own preset."""
     import types
 
-    from mjx_landing.campaign import sweep
+    from mjx_landing import campaign
     from mjx_landing.errors import InvalidConfig
     from mjx_landing.sim import runner as experiment
 
     p1, p2, ob = (terrain.load_preset(n) for n in ("exp1", "exp2", "obstacle"))
     s1, s2, so = (experiment.terrain_structure(p, 10) for p in (p1, p2, ob))
     assert s1 == s2 != so
-    t2 = sweep.load_sweep("table2", overrides={"terrains": 2})
+    t2 = campaign.load_sweep("table2", overrides={"terrains": 2})
     assert experiment.experiments_share_program(t2)
-    other = sweep.SweepSpec.from_dict(
+    other = campaign.SweepSpec.from_dict(
         {**t2.to_dict(), "experiments": [{"name": "exp2"}, {"name": "obstacle"}]}
     )
     assert not experiment.experiments_share_program(other)
 
-    jobs = sweep.expand(t2)
+    jobs = campaign.expand(t2)
     mixed = jobs.iloc[[0, len(jobs) - 1]]  # an exp1 job and an exp2 job
     assert list(mixed.experiment) == ["exp1", "exp2"]
     runner = experiment.ChunkRunner(2, verbose=False)
     compiled = types.SimpleNamespace(preset=p2, structure=s2)  # a program built from exp2
     assert runner._chunk_presets(mixed, compiled) == [p1, p2]
-    bad = sweep.expand(other).iloc[[0, -1]]
+    bad = campaign.expand(other).iloc[[0, -1]]
     with pytest.raises(InvalidConfig, match="cannot share a chunk"):
         runner._chunk_presets(bad, compiled)

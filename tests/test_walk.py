@@ -1,6 +1,6 @@
 """Walking: physics split, controller inputs (MJX vs MuJoCo C), standing, a batched walk.
 
-MJX compiles slowly on 2 CPU cores, so every compiled rollout is built once per session
+MJX compiles slowly on 2 CPU cores, so every compiled rollout is built once per pytest run
 and reused; horizons are short. Long walks belong to the CLI and benchmarks.
 """
 

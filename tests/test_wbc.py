@@ -75,7 +75,7 @@ def _qp(setup, rs, row, cfg):
 @pytest.mark.parametrize("split", [False, True], ids=["dense", "split"])
 def test_float64_solver_matches_qpsolvers_on_controller_qps(setup, split):
     cfg = wbc.WBCConfig(qp_split=split)
-    settings = wbc._qp_settings(cfg, setup.m_c.nv)
+    settings = wbc.qp_settings(cfg, setup.m_c.nv)
     assert settings.split == (setup.m_c.nv if split else 0)
     solve = jax.jit(
         lambda p: qp_lib.solve(p, iterations=qp_lib.FLOAT64_ITERATIONS, settings=settings).x

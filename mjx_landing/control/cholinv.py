@@ -1,10 +1,11 @@
 """Inverse Cholesky factors of stacks of small SPD matrices in one Pallas kernel.
 
-The QP (qp.py) needs W = L^-1 for A = L L' of its Newton blocks and Schur complement
-every iteration. On XLA that is `jnp.linalg.cholesky` followed by `qp._tri_inv`: on an
-H100 the batched Cholesky alone ran as 13 kernel launches per 60 x 60 factorization
-(46 us each at batch 8192, reports/bench/profile_scan_h100_s6.log), and the recursive
-doubling of `_tri_inv` adds slices, matmuls and concatenations per level. Here one
+The QP (`qp.linalg`) needs W = L^-1 for A = L L' of its Newton blocks and Schur
+complement every iteration. On XLA that is `jnp.linalg.cholesky` followed by
+`qp.linalg.tri_inv`: on an H100 the batched Cholesky alone runs as 13 kernel launches per
+60 x 60 factorization (46 us each at batch 8192,
+reports/bench/profile_scan_h100_engine1_8192.log), and the recursive doubling of
+`tri_inv` adds slices, matmuls and concatenations per level. Here one
 Triton kernel (Pallas) does both for matrices held in registers: the right-looking
 Cholesky, with each elimination step applied to the identity alongside,
 so that W comes out directly (column j: d = sqrt(A_jj), l = A[j+1:, j] / d; row j of
@@ -35,10 +36,11 @@ KERNELS = ("stacked", "blocked")
 """The two kernel bodies: `_stacked_kernel` (several whole matrices per program) and
 `_blocked_kernel` (one matrix per program, in BLOCKED_TILE blocks with matmuls)."""
 KERNEL = "blocked"
-"""The default kernel. On an H100 at batch 16384 (reports/bench/pallas_h100_s12), with one
-warp a program: 0.75 ms for the 32768 Newton blocks of 32 x 32 (XLA 1.69 ms, the stacked
-kernel 1.23 ms), 0.51 ms for the 16384 Schur complements (XLA 0.77, stacked 0.56); the
-loop 1.09x faster than with XLA (stacked: 1.04x)."""
+"""The default kernel. On an H100 at batch 16384
+(reports/bench/pallas_cholinv_h100_16384.log), with one warp a program: 0.75 ms for the
+32768 Newton blocks of 32 x 32 (XLA 1.69 ms, the stacked kernel 1.23 ms), 0.51 ms for the
+16384 Schur complements (XLA 0.77, stacked 0.56); the loop 1.09x faster than with XLA
+(stacked: 1.04x)."""
 BLOCKED_TILE = 16
 """Block size of the blocked kernel (the smallest a Triton dot takes)."""
 BLOCK = 1

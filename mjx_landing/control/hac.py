@@ -15,10 +15,11 @@ re-initialized at every lift-off.
 Heel strike: the admittance integrates only while a contact is unexpected, i.e. in late
 swing up to the planned touchdown. Through the planned heel roll that follows, it holds
 the adjustment it reached (no integration, zero rates): the load the heel then takes is
-the planned weight transfer, not a disturbance. Integrating through the roll made the
-reference yield to body weight (e = lambda / K_d, about 1 cm), and the hand-over to
-stance at the end of the roll then slammed the foot down: 2000 N peaks against 600 N
-without HAC in the first Table II runs (reports/figures/fig6_gain_sets.png).
+the planned weight transfer, not a disturbance. Integrating through the roll would make
+the reference yield to body weight (e = lambda / K_d, about 1 cm), and the hand-over to
+stance at the end of the roll would then slam the foot down: Table II with that
+integration measured 2000 N impact peaks against 600 N without HAC
+(reports/figures/fig6_gain_sets.png).
 
 {C} is the foot's heading at contact with a vertical z axis; tiles tilt by at most a few
 degrees, and the roll/pitch admittance takes up the rest.

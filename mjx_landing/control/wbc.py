@@ -60,10 +60,10 @@ class WBCConfig:
     w_reg_qdd: float = 1e-4
     w_reg_beta: float = 1e-6  # beta in N
     joint_limit_horizon: float = 0.05  # s, joint limits as acceleration bounds
-    # Interior-point iterations per tick, warm-started (qp.py). 4 since engine version 2
-    # (5 before): Table II at 1,000 terrains per experiment kept its verdicts as closely
-    # as two runs of the old defaults on two devices agree (reports/
-    # table2_gpu_h100_n1000_fast), and with qp_split the loop ran 1.22x faster on an H100.
+    # Interior-point iterations per tick, warm-started (`qp`). 4 from engine version 2
+    # on (engine 1: 5): with 4, Table II at 1,000 terrains per experiment keeps its
+    # verdicts as closely as two runs with 5 on two devices agree (reports/
+    # table2_gpu_h100_n1000_fast), and with qp_split the loop runs 1.22x faster on an H100.
     qp_iterations: int = 4
     # Gondzio correctors per iteration, and how many iterations one step of the solver's
     # scan runs (qp.Settings.correctors, .unroll): speed knobs, measured by
@@ -72,19 +72,19 @@ class WBCConfig:
     qp_unroll: int = 1
     # Factor the QP's Newton matrix as its qdd and beta blocks (qp.Settings.split): the
     # cost has no qdd-beta cross terms, so two Choleskys of 28 and 32 replace one of 60.
-    # The same Newton step up to rounding; on by default since engine version 2.
+    # The same Newton step up to rounding; the default from engine version 2 on.
     qp_split: bool = True
-    # The paper and the walking issue clip the torque of (3) to the actuator limits; as
+    # The paper clips the torque of (3) to the actuator limits (as `torques` does); as
     # 2 nu = 44 inequality rows in the QP they roughly halve the solver's speed (Schur
     # complement of 62 instead of 18 rows), so they are off by default.
     torque_limits_in_qp: bool = False
     # How the QP's inverse Cholesky factors are computed (qp.Settings.factor): "auto" is
-    # one Pallas (Triton) kernel per factorization on a GPU (cholinv.py; the loop ran
-    # 1.09x faster on an H100 at batch 16384 and the controller's share fell from 53 to
-    # 49 %, reports/bench/pallas_h100_s12) and XLA's Cholesky and triangular inverse on
-    # a CPU; "xla" and "pallas" force one ("pallas" needs a GPU); "pallas-interpret"
-    # runs the kernel through Pallas' interpreter on any backend (slow; for checks).
-    # The default since engine version 3.
+    # one Pallas (Triton) kernel per factorization on a GPU (`cholinv`; with it the loop
+    # runs 1.09x faster on an H100 at batch 16384 and the controller takes 49 % of it
+    # instead of 53 %, reports/bench/pallas_cholinv_h100_16384.log) and XLA's Cholesky
+    # and triangular inverse on a CPU; "xla" and "pallas" force one ("pallas" needs a
+    # GPU); "pallas-interpret" runs the kernel through Pallas' interpreter on any backend
+    # (slow; for checks). The default from engine version 3 on.
     qp_factor: str = "auto"
     # Exact derivative of the unrolled QP (qp.Settings.unrolled_gradient) for gradient
     # tuning; the simulated values are the same either way.
@@ -192,6 +192,8 @@ def contact_maps(cfg: WBCConfig, rs: RobotState):
     return U, JU
 
 
+# Long (~100 lines): the QP (2) block by block in the paper's order (cost, equalities,
+# torque rows, bounds), each block a few lines that read best side by side.
 def build_qp(
     cfg: WBCConfig, idx: RobotIndex, rs: RobotState, ref: TaskRefs, maps=None
 ) -> qp_lib.QP:
@@ -309,7 +311,8 @@ def torques(idx: RobotIndex, cfg: WBCConfig, rs: RobotState, z: jax.Array, maps=
     return tau, qdd, f
 
 
-def _qp_settings(cfg: WBCConfig, nv: int) -> qp_lib.Settings:
+def qp_settings(cfg: WBCConfig, nv: int) -> qp_lib.Settings:
+    """The QP solver's settings for this controller config (``nv``: the qdd block size)."""
     return qp_lib.Settings(
         correctors=cfg.qp_correctors,
         unroll=cfg.qp_unroll,
@@ -326,7 +329,7 @@ def cold_solution(
     return qp_lib.solve(
         build_qp(cfg, idx, rs, ref),
         iterations=iterations,
-        settings=_qp_settings(cfg, rs.qvel.shape[0]),
+        settings=qp_settings(cfg, rs.qvel.shape[0]),
     )
 
 
@@ -351,7 +354,7 @@ def control(
     with jax.named_scope("qp_solve"):
         sol = qp_lib.solve(
             problem, iterations=cfg.qp_iterations, warm_start=warm_start,
-            settings=_qp_settings(cfg, rs.qvel.shape[0]),
+            settings=qp_settings(cfg, rs.qvel.shape[0]),
         )  # fmt: skip
     with jax.named_scope("torques"):
         ok = jnp.all(jnp.isfinite(sol.x))

@@ -201,6 +201,7 @@ _X, _Y, _Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
 
 
 def _build_leg(pelvis, side: str, p: HumanoidParams) -> None:
+    """One leg below the pelvis: hip yaw, hip roll, thigh and shank links, then the foot."""
     sy = 1.0 if side == "left" else -1.0
     r = p.hip_link_radius
     # hip yaw link: motor housing just above the hip centre
@@ -253,12 +254,17 @@ def _build_leg(pelvis, side: str, p: HumanoidParams) -> None:
     # knee / upper-shank collision capsule: from the knee down to ~70 % of the shank
     half = 0.35 * L - rs
     _collision(sh, f"{side}_shank_col", _GEOM.mjGEOM_CAPSULE, (rs, half), (0, 0, -0.35 * L), p)
-    # foot: ankle pitch then ankle roll, both at the body origin
+    _build_foot(sh, side, p)
+
+
+def _build_foot(shank, side: str, p: HumanoidParams) -> None:
+    """The foot body below ``shank``: ankle pitch then ankle roll, both at the body
+    origin; the sole's four contact spheres and the F/T and sole sites."""
     ha = p.ankle_height
     xc = 0.5 * (p.foot_front - p.foot_back)  # sole centre, x
     flen = p.foot_front + p.foot_back
     ft = _add_body(
-        sh,
+        shank,
         f"{side}_foot",
         (0.0, 0.0, -p.shank_length),
         p.foot_mass,
@@ -357,15 +363,8 @@ def _build_arm(torso, side: str, p: HumanoidParams) -> None:
     _collision(fa, f"{side}_hand_col", _GEOM.mjGEOM_SPHERE, (p.hand_radius,), (0, 0, -L), p)
 
 
-def _build_unkeyed(p: HumanoidParams) -> mujoco.MjSpec:
-    spec = mujoco.MjSpec()
-    spec.modelname = "mjx_landing_humanoid"
-    spec.compiler.degree = False
-    # Inertias are explicit on every body (simple box/cylinder/sphere shapes below);
-    # geoms never contribute mass.
-    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
-    spec.compiler.autolimits = True
-
+def _set_options(spec: mujoco.MjSpec, p: HumanoidParams) -> None:
+    """Physics options (integrator, cone, solver caps) and the offscreen buffer size."""
     opt = spec.option
     opt.timestep = _r6(p.timestep)
     opt.gravity = [0.0, 0.0, -9.81]
@@ -388,6 +387,9 @@ def _build_unkeyed(p: HumanoidParams) -> mujoco.MjSpec:
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 960
 
+
+def _add_world(spec: mujoco.MjSpec, p: HumanoidParams) -> None:
+    """The floor with its checker material, the light and the tracking camera."""
     spec.add_texture(
         name="grid",
         type=mujoco.mjtTexture.mjTEXTURE_2D,
@@ -429,26 +431,9 @@ def _build_unkeyed(p: HumanoidParams) -> mujoco.MjSpec:
         quat=[_r6(math.cos(ang / 2)), _r6(math.sin(ang / 2)), 0.0, 0.0],
     )
 
-    # --- pelvis (floating base) ---
-    pelvis = _add_body(
-        wb,
-        "pelvis",
-        # qpos0 (all hinges zero) stands straight-legged with the soles on the floor
-        (0.0, 0.0, p.hip_offset_z + p.thigh_length + p.shank_length + p.ankle_height),
-        p.pelvis_mass,
-        _box_inertia(p.pelvis_mass, p.pelvis_size),
-        (0.0, 0.0, 0.0),
-    )
-    pelvis.add_freejoint(name="root")
-    half = [x / 2 for x in p.pelvis_size]
-    _visual(pelvis, "pelvis_vis", _GEOM.mjGEOM_BOX, half)
-    _collision(pelvis, "pelvis_col", _GEOM.mjGEOM_BOX, half, (0.0, 0.0, 0.0), p)
-    pelvis.add_site(name="imu", size=[0.01, 0, 0])
 
-    for side in SIDES:
-        _build_leg(pelvis, side, p)
-
-    # --- trunk ---
+def _build_trunk(pelvis, p: HumanoidParams) -> None:
+    """Waist (trunk yaw), torso (trunk pitch), head and both arms above the pelvis."""
     waist = _add_body(
         pelvis,
         "waist",
@@ -493,7 +478,9 @@ def _build_unkeyed(p: HumanoidParams) -> mujoco.MjSpec:
     for side in SIDES:
         _build_arm(torso, side, p)
 
-    # --- actuators: one torque motor per hinge, gear 1 ---
+
+def _add_actuators_and_sensors(spec: mujoco.MjSpec, p: HumanoidParams) -> None:
+    """One torque motor per hinge (gear 1) and a six-axis F/T sensor below each ankle."""
     for name in joint_names():
         tau = _r6(p.joint_params(name).torque_limit)
         act = spec.add_actuator(
@@ -505,7 +492,6 @@ def _build_unkeyed(p: HumanoidParams) -> mujoco.MjSpec:
         )
         act.set_to_motor()
 
-    # --- sensors: six-axis F/T below each ankle ---
     for side in SIDES:
         spec.add_sensor(
             name=f"{side}_ft_force",
@@ -519,6 +505,41 @@ def _build_unkeyed(p: HumanoidParams) -> mujoco.MjSpec:
             objtype=mujoco.mjtObj.mjOBJ_SITE,
             objname=f"{side}_ft",
         )
+
+
+def _build_unkeyed(p: HumanoidParams) -> mujoco.MjSpec:
+    """The humanoid on its floor, without the `home` keyframe (`build_spec` adds it)."""
+    spec = mujoco.MjSpec()
+    spec.modelname = "mjx_landing_humanoid"
+    spec.compiler.degree = False
+    # Inertias are explicit on every body (simple box/cylinder/sphere shapes below);
+    # geoms never contribute mass.
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    spec.compiler.autolimits = True
+
+    _set_options(spec, p)
+    _add_world(spec, p)
+    # --- pelvis (floating base) ---
+    pelvis = _add_body(
+        spec.worldbody,
+        "pelvis",
+        # qpos0 (all hinges zero) stands straight-legged with the soles on the floor
+        (0.0, 0.0, p.hip_offset_z + p.thigh_length + p.shank_length + p.ankle_height),
+        p.pelvis_mass,
+        _box_inertia(p.pelvis_mass, p.pelvis_size),
+        (0.0, 0.0, 0.0),
+    )
+    pelvis.add_freejoint(name="root")
+    half = [x / 2 for x in p.pelvis_size]
+    _visual(pelvis, "pelvis_vis", _GEOM.mjGEOM_BOX, half)
+    _collision(pelvis, "pelvis_col", _GEOM.mjGEOM_BOX, half, (0.0, 0.0, 0.0), p)
+    pelvis.add_site(name="imu", size=[0.01, 0, 0])
+
+    for side in SIDES:
+        _build_leg(pelvis, side, p)
+
+    _build_trunk(pelvis, p)
+    _add_actuators_and_sensors(spec, p)
     return spec
 
 

@@ -225,9 +225,9 @@ class HumanoidParams:
     timestep: float = 0.0005
     """s, physics step (2 kHz, as in the paper)."""
     solver_iterations: int = 4
-    """-, max Newton iterations of the constraint solver (8 before engine version 2)."""
+    """-, max Newton iterations of the constraint solver (engine version 1: 8)."""
     ls_iterations: int = 4
-    """-, max line-search iterations per Newton iteration (8 before engine version 2)."""
+    """-, max line-search iterations per Newton iteration (engine version 1: 8)."""
 
     # --- home keyframe ---
     home_knee: float = 0.7

@@ -40,28 +40,14 @@ def _exact_solve(problem: qp_lib.QP) -> np.ndarray:
     return x
 
 
-def simulate_mujoco(
-    m_c: mujoco.MjModel,
-    w: rollout.Walker,
-    schedule: ctl.Schedule,
-    vp: ctl.VariantParams,
-    *,
-    qpos0=None,
-    qvel0=None,
-    exact_qp: bool = False,
-    progress=None,
-):
-    """Run one rollout on MuJoCo C. Returns (Metrics, Log) as numpy, like the MJX path.
+def _tick_functions(w: rollout.Walker, vp: ctl.VariantParams, mon: rollout.Monitor):
+    """The jitted per-tick calls: (tick, build, exact_tail).
 
-    progress: optional callable(ticks_done, ticks_total).
+    ``tick(rs, row, st, met)`` runs the controller and the monitor in one call, so that
+    dispatch costs one round trip per tick; ``build(rs, row, st)`` only builds the QP
+    (for `exact_qp`), ``exact_tail(rs, row, st, met, refs, x)`` turns its exact solution
+    into torques and monitors the tick.
     """
-    d = rollout.initial_data(m_c, qpos0, qvel0)
-    mon = rollout.Monitor(w.idx, w.rcfg, w.swing_foot_id)
-    T = schedule.com_pos.shape[0]
-    every = w.rcfg.log_every if w.rcfg.log_every > 0 else T
-    dtype = jnp.result_type(float)
-
-    vp = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), vp)
 
     def finish(met, rs, row, st, refs, tau, primal, dual, qp_ok=True):
         # The NaN check looks at the state the controller just saw; MuJoCo C itself
@@ -72,7 +58,6 @@ def simulate_mujoco(
         )
         return met, ok, sample
 
-    # One jitted call per tick keeps dispatch overhead to one round trip.
     @jax.jit
     def tick_fn(rs, row, st, met):
         refs, st = ctl.walk_refs(w.sp, row, rs, st, vp)
@@ -98,19 +83,48 @@ def simulate_mujoco(
         met, ok, sample = finish(met, rs, row, st, refs, tau, primal, jnp.zeros_like(primal))
         return tau, met, ok, sample
 
+    return tick_fn, build_fn, exact_tail_fn
+
+
+def _step1_and_measure(m_c: mujoco.MjModel, d: mujoco.MjData, w: rollout.Walker):
+    """`mj_step1`, then the robot state the controller sees, with the last step's
+    contacts (what the sensors saw), as in `rollout.make_tick`."""
+    cc, cp = corner_contact_mujoco(w.idx, d, np.zeros(w.idx.corner_geom.shape + (3,)))
+    mujoco.mj_step1(m_c, d)
+    rs = measure_mujoco(m_c, d, w.idx)
+    cp = np.where(cc[..., None], cp, rs.corner_pos)
+    return rs._replace(corner_contact=cc, corner_contact_pos=cp)
+
+
+def simulate_mujoco(
+    m_c: mujoco.MjModel,
+    w: rollout.Walker,
+    schedule: ctl.Schedule,
+    vp: ctl.VariantParams,
+    *,
+    qpos0=None,
+    qvel0=None,
+    exact_qp: bool = False,
+    progress=None,
+):
+    """Run one rollout on MuJoCo C. Returns (Metrics, Log) as numpy, like the MJX path.
+
+    progress: optional callable(ticks_done, ticks_total).
+    """
+    d = rollout.initial_data(m_c, qpos0, qvel0)
+    mon = rollout.Monitor(w.idx, w.rcfg, w.swing_foot_id)
+    T = schedule.com_pos.shape[0]
+    every = w.rcfg.log_every if w.rcfg.log_every > 0 else T
+    dtype = jnp.result_type(float)
+
+    vp = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), vp)
+    tick_fn, build_fn, exact_tail_fn = _tick_functions(w, vp, mon)
+    schedule = ctl.Schedule(*[np.asarray(a) for a in schedule])
+
     def row_at(i):
         return ctl.Schedule(*[a[i] for a in schedule])
 
-    def state():
-        # the last step's contacts (what the sensors saw), as in rollout.make_tick
-        cc, cp = corner_contact_mujoco(w.idx, d, np.zeros(w.idx.corner_geom.shape + (3,)))
-        mujoco.mj_step1(m_c, d)
-        rs = measure_mujoco(m_c, d, w.idx)
-        cp = np.where(cc[..., None], cp, rs.corner_pos)
-        return rs._replace(corner_contact=cc, corner_contact_pos=cp)
-
-    schedule = ctl.Schedule(*[np.asarray(a) for a in schedule])
-    rs = state()
+    rs = _step1_and_measure(m_c, d, w)
     st = ctl.initial_ctrl_state(jax.tree_util.tree_map(jnp.asarray, rs))
     problem, _, _ = build_fn(rs, row_at(0), st)
     warm = jax.jit(lambda p: qp_lib.solve(p, iterations=rollout.COLD_ITERATIONS))(problem)
@@ -137,7 +151,7 @@ def simulate_mujoco(
             progress(i + 1, T)
         if not bool(ok):
             break
-        rs = state()
+        rs = _step1_and_measure(m_c, d, w)
     # A failed run stops early; its log holds the last sample from then on, as the
     # frozen MJX rollout does.
     n_samples = -(-T // every)

@@ -1,0 +1,176 @@
+"""Terrain presets: the TOML files in ``terrains/``, validated into `TerrainPreset`.
+
+Imports neither MuJoCo nor JAX (only the standard library and `mjx_landing.config`), so
+that a sweep file's terrains can be checked without loading the simulator.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from mjx_landing.config import paths, registry
+from mjx_landing.config.files import read_toml
+from mjx_landing.config.validate import is_finite, is_int
+from mjx_landing.errors import InvalidConfig
+
+__all__ = ["KINDS", "PRESETS", "PRESET_DIR", "TerrainPreset", "list_presets", "load_preset"]
+
+PRESET_DIR = paths.terrains_dir()
+KINDS = ("tiles", "obstacle", "flat")
+
+_COMMON_KEYS = ("name", "kind", "description", "tile_length", "tile_width", "tile_thickness")
+_KIND_KEYS = {
+    "tiles": ("height_range", "tilt_range_deg", "first_footstep", "n_footsteps"),
+    "obstacle": ("footstep", "height"),
+    "flat": (),
+}
+
+
+@dataclass(frozen=True)
+class TerrainPreset:
+    """One terrain family (lengths m, angles deg); a TOML file in ``terrains/`` holds one.
+
+    Landings are numbered from 1 (the first swing's touchdown); the two initial feet never
+    get a tile. Sizes are full sizes of the box (not MuJoCo half sizes).
+    """
+
+    name: str
+    """Preset name; part of the random stream of every trial (`sample_terrain`)."""
+    kind: str = "tiles"
+    """'tiles' (random tile per landing), 'obstacle' (one flat raised tile), 'flat'."""
+    height_range: tuple[float, float] = (0.0, 0.0)
+    """m, (min, max) of the tile top height above the floor ('tiles'), uniform."""
+    tilt_range_deg: tuple[float, float] = (0.0, 0.0)
+    """deg, (min, max) of |tilt| about x and about y, drawn independently with a random
+    sign ('tiles'), uniform in magnitude."""
+    first_footstep: int = 3
+    """First landing (1-based) that lands on a tile ('tiles')."""
+    n_footsteps: int = 6
+    """Number of consecutive landings on tiles ('tiles'); default landings 3..8 of 10."""
+    footstep: int = 5
+    """Landing (1-based) on the obstacle ('obstacle'); default mid-path of 10 landings."""
+    height: float = 0.01
+    """m, obstacle top height above the floor ('obstacle'), no tilt (Fig. 5: 1 cm)."""
+    tile_length: float = 0.30
+    """m, tile size along x, centred on the footstep (the sole is 0.22 m long)."""
+    tile_width: float = 0.18
+    """m, tile size along y, centred on the footstep's lane (the sole is 0.12 m wide)."""
+    tile_thickness: float = 0.10
+    """m, full box thickness; the bottom must stay under the floor when raised and tilted."""
+    description: str = ""
+    """Free text."""
+
+    def __post_init__(self) -> None:
+        def fail(field: str, msg: str) -> None:
+            raise InvalidConfig(f"field '{field}' = {getattr(self, field)!r} {msg}.")
+
+        if not (isinstance(self.name, str) and self.name.strip()):
+            fail("name", "must be a non-empty string")
+        if self.kind not in KINDS:
+            fail("kind", f"is unknown; use one of {', '.join(map(repr, KINDS))}")
+        if not isinstance(self.description, str):
+            fail("description", "must be a string")
+        for f, unit in (("height_range", "m"), ("tilt_range_deg", "deg")):
+            v = getattr(self, f)
+            ok = (
+                isinstance(v, tuple | list)
+                and len(v) == 2
+                and all(is_finite(x) for x in v)
+                and 0.0 <= v[0] <= v[1]
+            )
+            if not ok:
+                fail(f, f"must be [min, max] in {unit} with 0 <= min <= max")
+            object.__setattr__(self, f, (float(v[0]), float(v[1])))
+        if self.tilt_range_deg[1] >= 45.0:
+            fail("tilt_range_deg", "must stay below 45 deg")
+        for f in ("first_footstep", "n_footsteps", "footstep"):
+            v = getattr(self, f)
+            if not (is_int(v) and v >= 1):
+                fail(f, "must be an integer >= 1 (landings are numbered from 1)")
+        for f in ("height", "tile_length", "tile_width", "tile_thickness"):
+            v = getattr(self, f)
+            if not is_finite(v):
+                fail(f, "must be a finite number")
+            object.__setattr__(self, f, float(v))
+        if not self.height >= 0.0:
+            fail("height", "must be >= 0 (m above the floor)")
+        for f in ("tile_length", "tile_width", "tile_thickness"):
+            if not getattr(self, f) > 0.0:
+                fail(f, "must be positive (m)")
+        if self.kind != "flat" and self.tile_thickness < self.max_rise():
+            fail(
+                "tile_thickness",
+                f"is too thin: a raised, tilted tile's bottom would lift off the floor; "
+                f"make it at least {self.max_rise():.4f} m",
+            )
+
+    @property
+    def n_tiles(self) -> int:
+        """Number of tiles (static for the preset)."""
+        return {"tiles": self.n_footsteps, "obstacle": 1, "flat": 0}[self.kind]
+
+    @property
+    def landings(self) -> tuple[int, ...]:
+        """1-based landing numbers that get a tile, in order."""
+        if self.kind == "tiles":
+            return tuple(range(self.first_footstep, self.first_footstep + self.n_footsteps))
+        if self.kind == "obstacle":
+            return (self.footstep,)
+        return ()
+
+    def max_rise(self) -> float:
+        """m, highest point any tile's top face can reach (height + tilted corner)."""
+        if self.kind == "obstacle":
+            return self.height
+        if self.kind == "flat":
+            return 0.0
+        s = math.sin(math.radians(self.tilt_range_deg[1]))
+        return self.height_range[1] + 0.5 * (self.tile_length + self.tile_width) * s
+
+
+def list_presets() -> list[str]:
+    """Names of the packaged presets (``terrains/*.toml``), sorted: what `load_preset`
+    takes as a bare name."""
+    return registry.list_terrains()
+
+
+PRESETS: list[str] = list_presets()
+"""Names of the packaged presets (``terrains/*.toml``) when the module was imported."""
+
+
+def load_preset(name_or_path: str | Path) -> TerrainPreset:
+    """A preset by packaged name (``'exp1'`` -> ``terrains/exp1.toml``) or by file path.
+
+    Raises `InvalidConfig` naming the file and the field to fix when the file is missing,
+    unreadable, not TOML, has an unknown key or an invalid value.
+    """
+    s = str(name_or_path)
+    is_path = isinstance(name_or_path, Path) or s.endswith(".toml") or "/" in s or "\\" in s
+    path = Path(s) if is_path else PRESET_DIR / f"{s}.toml"
+    if not path.is_file():
+        known = ", ".join(list_presets()) or "none"
+        raise InvalidConfig(
+            f"Terrain preset {s!r} not found: there is no file {path} "
+            f"(packaged presets: {known}); give a preset name or the path of a .toml file."
+        )
+    data = read_toml(path, "Terrain preset file")
+    kind = data.get("kind", "tiles")
+    if kind not in KINDS:
+        raise InvalidConfig(
+            f"Terrain preset file {path}: field 'kind' = {kind!r} is unknown; "
+            f"use one of {', '.join(map(repr, KINDS))}."
+        )
+    allowed = _COMMON_KEYS + _KIND_KEYS[kind]
+    unknown = sorted(set(data) - set(allowed))
+    if unknown:
+        raise InvalidConfig(
+            f"Terrain preset file {path}: unknown key(s) {', '.join(unknown)} for kind "
+            f"{kind!r}; allowed keys are {', '.join(allowed)}."
+        )
+    data.setdefault("name", path.stem)
+    try:
+        return TerrainPreset(**data)
+    except InvalidConfig as e:
+        raise InvalidConfig(f"Terrain preset file {path}: {e}") from None
