@@ -117,9 +117,15 @@ def accuracy(n_problems: int, have_qpsolvers: bool) -> None:
 
     def trace(dtype, iters, warm=None):
         if warm is None:
-            f = jax.vmap(lambda p: qpm._solve(p, iters, None, settings, trace=True))
+            f = jax.vmap(lambda p: qpm.solve_with_history(p, iterations=iters, settings=settings))
             return jax.jit(f)
-        return jax.jit(jax.vmap(lambda p, w: qpm._solve(p, iters, w, settings, trace=True)))
+        return jax.jit(
+            jax.vmap(
+                lambda p, w: qpm.solve_with_history(
+                    p, iterations=iters, warm_start=w, settings=settings
+                )
+            )
+        )
 
     if have_qpsolvers:
         what = "qpsolvers (proxqp, float64)"

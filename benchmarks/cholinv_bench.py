@@ -1,5 +1,5 @@
 """Inverse Cholesky factors of the QP's stacks: XLA (jnp.linalg.cholesky, then
-qp._tri_inv) against the Pallas kernel (cholinv.inv_chol) per kernel configuration.
+qp.linalg.tri_inv) against the Pallas kernel (cholinv.inv_chol) per kernel configuration.
 
     python benchmarks/cholinv_bench.py [--batch 16384]
 
@@ -54,7 +54,7 @@ def main(argv=None):
     B = args.batch
     interpret = jax.default_backend() != "gpu"
     print(f"device {jax.devices()[0].device_kind}, batch {B}, pallas interpret={interpret}")
-    xla = jax.jit(lambda A: qpm._inv_factor(A, "xla"))
+    xla = jax.jit(lambda A: qpm.inv_factor(A, "xla"))
     # (kernel, matrices per program, warps); the blocked kernel takes one matrix. The
     # defaults first: on an H100 the stacked configurations took about 20 s each to
     # compile and time, so a call with a time limit may not reach the last ones.

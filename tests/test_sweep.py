@@ -632,7 +632,7 @@ def test_the_runner_takes_terrain_overrides_from_the_spec_experiments():
     pair = jobs[jobs.experiment.isin(["h0", "h5"])].iloc[[0, -1]]
     p0, p5 = (experiment.load_terrain("exp2", {"height_range": height[e]}) for e in ("h0", "h5"))
     compiled = types.SimpleNamespace(preset=p0, structure=experiment.terrain_structure(p0, 10))
-    assert by_exp._chunk_presets(pair, compiled) == [p0, p5]
+    assert by_exp.chunk_presets(pair, compiled) == [p0, p5]
     assert p5.height_range == (0.0, 0.05)
     with pytest.raises(InvalidConfig, match="not one of this runner's experiments"):
         by_exp.job_terrains(campaign.expand(campaign.load_sweep("table2", {"terrains": 1})))

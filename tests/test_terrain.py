@@ -378,7 +378,7 @@ def test_experiments_1_and_2_share_one_chunk_program():
     assert list(mixed.experiment) == ["exp1", "exp2"]
     runner = experiment.ChunkRunner(2, verbose=False)
     compiled = types.SimpleNamespace(preset=p2, structure=s2)  # a program built from exp2
-    assert runner._chunk_presets(mixed, compiled) == [p1, p2]
+    assert runner.chunk_presets(mixed, compiled) == [p1, p2]
     bad = campaign.expand(other).iloc[[0, -1]]
     with pytest.raises(InvalidConfig, match="cannot share a chunk"):
-        runner._chunk_presets(bad, compiled)
+        runner.chunk_presets(bad, compiled)

@@ -20,7 +20,7 @@ same). Error at h = 1e-5, 1e-6, 1e-7 (CPU, jax 0.10.2):
     B random     0.0044                               2.3e-7   6.9e-7
     B gradient   0.0138                               5.9e-8   1.4e-6
 
-With qp.py's default frozen-step derivative (stop_gradient on the interior-point step
+With `qp`'s default frozen-step derivative (stop_gradient on the interior-point step
 lengths, centring sigma, rho and the barrier floor) the float64 check fails, and shows
 why: the finite differences are clean (at 1e-6 and 1e-7 they agree to 6 digits in both
 windows; only window A's 1e-5 straddles a contact event, the ZMP term jumping by 1.36), so

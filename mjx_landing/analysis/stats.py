@@ -30,6 +30,7 @@ column                     meaning
 ``severity``               float: scalar terrain severity of the rollout (e.g. max tile height [m])
 ``max_height_m``           float, optional: largest tile height [m]
 ``max_tilt_deg``           float, optional: largest tile tilt [deg]
+``max_trunk_tilt_deg``     float, optional: largest trunk tilt of the rollout [deg]
 ========================== =====================================================================
 
 Every rollout counts in ``n``; only rows with ``success`` true count in ``k`` (an
@@ -111,7 +112,11 @@ CONTRACT_COLUMNS: tuple[str, ...] = (
     "severity",
 )
 #: Optional columns of the contract.
-OPTIONAL_COLUMNS: tuple[str, ...] = ("max_height_m", "max_tilt_deg")
+OPTIONAL_COLUMNS: tuple[str, ...] = (
+    "max_height_m",
+    "max_tilt_deg",
+    "max_trunk_tilt_deg",
+)
 
 _CI_METHODS = {"wilson": "wilson", "clopper-pearson": "beta", "beta": "beta"}
 

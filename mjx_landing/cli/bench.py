@@ -41,6 +41,10 @@ def add_parser(subparsers) -> None:
         help="also time MJX's Warp implementation against its JAX one (physics only)",
     )  # fmt: skip
     p.add_argument(
+        "--progress-cost", action="store_true",
+        help="also time the loop without its progress callback (compiles it once more)",
+    )  # fmt: skip
+    p.add_argument(
         "--controller", default=None, metavar="K=V,...",
         help="wbc.WBCConfig fields, as table2's (default: WBCConfig's)",
     )  # fmt: skip
@@ -90,6 +94,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         warp=args.warp,
         wcfg=wcfg,
         params=params,
+        progress_cost=args.progress_cost,
     )
     print(f"device: {rows[0]['device']}; horizon {ticks} control ticks ({ticks * 2} physics steps)")
     print(bench.markdown(rows))

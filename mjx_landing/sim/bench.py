@@ -19,6 +19,7 @@ it is what gradients go through.
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing as mp
 import os
 import time
@@ -43,14 +44,18 @@ class Programs(NamedTuple):
     physics: object  # jit(vmap(scan of mjx.step)): the same scene, no controller
     physics_args: tuple
     m_c: object  # the MuJoCo model of the scene
+    quiet: object = None  # the full loop without the progress callback (sim.progress)
 
 
-def programs(B: int, *, ticks: int, physics_steps: int, wcfg=None, params=None) -> Programs:
+def programs(
+    B: int, *, ticks: int, physics_steps: int, wcfg=None, params=None, quiet: bool = False
+) -> Programs:
     """Batch-B programs of the walking scene: the full loop over the first `ticks`
     control ticks of the 10-step HS+HAC plan on Experiment 2 terrains (trials 0..B-1),
     and `physics_steps` plain MJX steps of the same scene and terrains at zero torque.
     ``wcfg``: the controller's `wbc.WBCConfig`; ``params``: the robot's
-    `model.HumanoidParams` (solver caps); None = defaults."""
+    `model.HumanoidParams` (solver caps); None = defaults. ``quiet``: also the full loop
+    without its progress callback, to time what the callback costs."""
     runner = experiment.ChunkRunner(B, verbose=False, wcfg=wcfg, params=params)
     c = runner.program("exp2", {}, 10, compile=False)
     sched = jax.tree_util.tree_map(lambda a: a[:ticks], c.sched)
@@ -62,6 +67,14 @@ def programs(B: int, *, ticks: int, physics_steps: int, wcfg=None, params=None) 
     mx_b, in_axes = terrain_lib.batch_model(c.mx, c.tile_ids, samples)
     sim = rollout.make_simulate(c.setup.walker(c.mx))
     full = jax.jit(jax.vmap(sim, in_axes=(in_axes, 0, None, 0)))
+    quiet_fn = None
+    if quiet:
+        silent = dataclasses.replace(
+            c.setup, rcfg=dataclasses.replace(c.setup.rcfg, progress=False)
+        )
+        quiet_fn = jax.jit(
+            jax.vmap(rollout.make_simulate(silent.walker(c.mx)), in_axes=(in_axes, 0, None, 0))
+        )
 
     def physics(m, d):
         def body(d, _):
@@ -70,7 +83,7 @@ def programs(B: int, *, ticks: int, physics_steps: int, wcfg=None, params=None) 
         return jax.lax.scan(body, d, None, length=physics_steps)[0].qpos
 
     phys = jax.jit(jax.vmap(physics, in_axes=(in_axes, 0)))
-    return Programs(full, (mx_b, c.d0, sched, jobs_vp), phys, (mx_b, c.d0), c.setup.m_c)
+    return Programs(full, (mx_b, c.d0, sched, jobs_vp), phys, (mx_b, c.d0), c.setup.m_c, quiet_fn)
 
 
 def _timed(fn, *args, repeats: int = 1):
@@ -282,11 +295,14 @@ def run(
     wcfg=None,
     warp: bool = False,
     params=None,
+    progress_cost: bool = False,
 ) -> list[dict]:
     """Benchmark rows, one per batch size (see module docstring).
 
     The MuJoCo C reference runs first, so every row carries its ratio even if a later
     batch size is cut short; ``on_row(rows)`` is called after each row (to save them).
+    ``progress_cost``: also time the loop without its progress callback (row field
+    ``progress_cost``: the loop's time with the callback over without, minus 1).
     """
     device = jax.devices()[0]
     dev = f"{device.platform}:{device.device_kind}"
@@ -295,13 +311,17 @@ def run(
     ref = None
     for B in batches:
         try:
-            progs = programs(B, ticks=ticks, physics_steps=physics_steps, wcfg=wcfg, params=params)
+            progs = programs(B, ticks=ticks, physics_steps=physics_steps, wcfg=wcfg,
+                             params=params, quiet=progress_cost)  # fmt: skip
             if ref is None:  # CPU work, while no GPU program runs
                 steps = 5000 if quick else C_STEPS
                 ref = mujoco_c_steps_per_s(progs.m_c, steps=steps, cores=mujoco_cores)
             compile_full, t_full = _timed(progs.full, *progs.full_args)
             mem = _peak_bytes()
             compile_phys, t_phys = _timed(progs.physics, *progs.physics_args)
+            t_quiet = _timed(progs.quiet, *progs.full_args, repeats=2)[1] if progress_cost else None
+            if progress_cost:  # the same number of repeats for both, interleaved
+                t_full = min(t_full, _timed(progs.full, *progs.full_args, repeats=2)[1])
         except Exception as e:  # noqa: BLE001 - out of memory ends the doubling
             if errors.is_out_of_memory(e):
                 rows.append({"batch": B, "device": dev, "error": "out of memory"})
@@ -330,6 +350,8 @@ def run(
             "controller": controller_changes(wcfg),
             "physics": physics_changes(params),
         }
+        if t_quiet is not None:
+            row["progress_cost"] = t_full / t_quiet - 1.0
         if warp:
             row.update(warp_vs_jax(progs.m_c, B, physics_steps))
         rows.append(row)
@@ -380,6 +402,13 @@ def markdown(rows: list[dict]) -> str:
             f"({r.get('mujoco_c_cores', '')}) |"
         )
     out = head + "\n".join(lines) + "\n"
+    cost = [r for r in rows if "progress_cost" in r]
+    if cost:
+        out += (
+            "\nProgress callback: the loop's time with it over without, minus 1: "
+            + ", ".join(f"{r['progress_cost']:+.2%} at {r['batch']}" for r in cost)
+            + "\n"
+        )
     warp_rows = [r for r in rows if "warp_physics_steps_per_s" in r]
     if warp_rows:
         out += (

@@ -27,6 +27,7 @@ from mujoco import mjx
 from mjx_landing.control import controller as ctl
 from mjx_landing.control import wbc
 from mjx_landing.plant.robot import RobotIndex, measure_mjx
+from mjx_landing.sim import progress
 
 COLD_ITERATIONS = 30  # QP iterations of the cold solve that seeds the first warm start
 
@@ -49,6 +50,9 @@ class RolloutConfig:
     max_tilt_deg: float = 30.0  # trunk tilt above which it fell
     still_speed: float = 0.1  # m/s CoM speed at the end under which it stands still
     max_qvel: float = 200.0  # |qvel| above which the state counts as diverged
+    # Once per simulated second, hand time and failures to the host (sim.progress); off
+    # only to measure what it costs (bench).
+    progress: bool = True
 
 
 def pre_control(m: mjx.Model, d: mjx.Data) -> mjx.Data:
@@ -94,6 +98,7 @@ class Metrics(NamedTuple):
     foot_zvel_err: jax.Array  # (S,) m/s max |z_d*' - z'| likewise (x_d* as HAC modifies it)
     final_com_speed: jax.Array  # () m/s
     qp_failures: jax.Array  # () ticks whose QP returned non-finite values (torque held)
+    max_tilt: jax.Array  # () rad largest trunk tilt (pelvis or torso) while alive
 
 
 class Log(NamedTuple):
@@ -161,6 +166,7 @@ def init_metrics(n_swings: int, dtype) -> Metrics:
         foot_zvel_err=jnp.zeros((n_swings,), dtype),
         final_com_speed=z,
         qp_failures=z,
+        max_tilt=z,
     )
 
 
@@ -173,6 +179,11 @@ def _scatter(arr, slot, value):
 
 def _tilt(rot):
     return jnp.arccos(jnp.clip(rot[2, 2], -1.0, 1.0))
+
+
+def trunk_tilt(rs) -> jax.Array:
+    """rad, the larger tilt from vertical of the pelvis and the torso."""
+    return jnp.maximum(_tilt(rs.trunk_rot[0]), _tilt(rs.trunk_rot[1]))
 
 
 class Walker(NamedTuple):
@@ -205,7 +216,7 @@ class Monitor:
     def failure_code(self, rs, finite_next) -> jax.Array:
         """0 if the robot is fine, else the code of the first failure mode that holds."""
         pelvis_z = rs.qpos[2]  # the floating base is the pelvis
-        tilt = jnp.maximum(_tilt(rs.trunk_rot[0]), _tilt(rs.trunk_rot[1]))
+        tilt = trunk_tilt(rs)
         code = jnp.where(rs.floor_contact, _F_BODY, 0)
         code = jnp.where(tilt > self.max_tilt, _F_TILT, code)
         code = jnp.where(pelvis_z < self.min_h, _F_FELL, code)
@@ -276,6 +287,8 @@ class Monitor:
             ),
             final_com_speed=jnp.where(ok, jnp.linalg.norm(rs.com_vel), met.final_com_speed),
             qp_failures=met.qp_failures + aw * (~qp_ok).astype(dtype),
+            # the tick that fails counts: a tilt failure's value is above the criterion
+            max_tilt=jnp.where(alive, jnp.maximum(met.max_tilt, trunk_tilt(rs)), met.max_tilt),
         )
         sample = Log(
             time=rs.time,
@@ -428,6 +441,9 @@ def make_simulate(w: Walker):
         st = st._replace(warm=warm)
         met = init_metrics(mon.n_slots, dtype)
         xs = jax.tree_util.tree_map(lambda a: a.reshape((T // every, every) + a.shape[1:]), xs)
+        # The tick index: unbatched under the batch's vmap, so the progress report below
+        # stays one conditional host call per simulated second, not a per-rollout select.
+        ticks = jnp.arange(T, dtype=jnp.int32).reshape(T // every, every)
 
         carry0 = (phys, st, met, vp)
         # The inner scan carries the newest sample instead of stacking one per tick and
@@ -438,15 +454,22 @@ def make_simulate(w: Walker):
             lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(tick, carry0, row0)[1]
         )
 
-        def inner(carry, row):
+        def inner(carry, x):
+            i, row = x
             carry, sample = tick(carry[0], row)
+            if w.rcfg.progress:
+                phys, st_, met_, vp_ = carry
+                z = progress.report(i, sample.time, met_.failure != 0)
+                # an exact zero that keeps the host call in the program (sim.progress)
+                met_ = met_._replace(ticks=met_.ticks + z.astype(met_.ticks.dtype))
+                carry = (phys, st_, met_, vp_)
             return (carry, sample), None
 
         def outer(carry, chunk):
             (carry, sample), _ = jax.lax.scan(inner, (carry, sample0), chunk)
             return carry, sample
 
-        ((d, _), st, met, _), log = jax.lax.scan(outer, carry0, xs)
+        ((d, _), st, met, _), log = jax.lax.scan(outer, carry0, (ticks, xs))
         return met, log, d
 
     return simulate
@@ -489,4 +512,5 @@ def summarize(met, plan, rcfg: RolloutConfig) -> dict:
         "foot_z_vel_error_mps": float(met.foot_zvel_err[:n].max()) if n else 0.0,
         "final_com_speed_mps": float(met.final_com_speed),
         "qp_failures": int(met.qp_failures),
+        "max_trunk_tilt_deg": float(np.rad2deg(met.max_tilt)),
     }

@@ -347,7 +347,7 @@ class ChunkRunner:
             out.append((ref, ov))
         return out
 
-    def _chunk_presets(self, jobs: pd.DataFrame, c: ChunkProgram) -> list:
+    def chunk_presets(self, jobs: pd.DataFrame, c: ChunkProgram) -> list:
         """Each job's own terrain preset; a chunk may mix presets (``mix_experiments``)
         only where they share the compiled program (`terrain_structure`)."""
         by_key = {}
@@ -382,7 +382,7 @@ class ChunkRunner:
             raise ValueError(f"a chunk of {n} jobs exceeds the compiled batch size {B}")
         padded = pd.concat([jobs] + [jobs.iloc[[0]]] * (B - n), ignore_index=True)
         seeds = padded.seed.to_numpy()
-        presets = self._chunk_presets(padded, c)
+        presets = self.chunk_presets(padded, c)
         samples = [
             terrain_lib.sample_terrain(p, c.layout, int(s), int(t))
             for p, s, t in zip(presets, seeds, padded.trial.to_numpy(), strict=True)
@@ -426,6 +426,7 @@ class ChunkRunner:
                     "severity": float(samples.max_height[i]),
                     "max_height_m": float(samples.max_height[i]),
                     "max_tilt_deg": float(np.rad2deg(samples.max_tilt[i])),
+                    "max_trunk_tilt_deg": s["max_trunk_tilt_deg"],
                 }
             )
         return pd.DataFrame(rows)
