@@ -275,6 +275,22 @@ def _failures_md(cells: pd.DataFrame) -> str:
 # --------------------------------------------------------------------------- report
 
 
+def _tilt_md(df: pd.DataFrame, out: Path, limit_deg, title: str) -> list[str]:
+    """The trunk-tilt figure and its section, where the results have the trunk tilt."""
+    tilt = severity.plot_tilt_vs_severity(df, out / _TILT_PNG, limit_deg=limit_deg, title=title)
+    if tilt is None:
+        return []
+    return [
+        "## Trunk tilt vs terrain severity",
+        "",
+        "The largest trunk tilt of each rollout; crosses failed. Rollouts above the "
+        "dashed line failed by `tilt`.",
+        "",
+        f"![largest trunk tilt vs severity]({tilt.name})",
+        "",
+    ]
+
+
 def write_table2(
     df: pd.DataFrame,
     out_dir: str | Path,
@@ -361,19 +377,7 @@ def write_table2(
         f"![success ratio vs severity]({paths.png.name})",
         "",
     ]
-    tilt = severity.plot_tilt_vs_severity(
-        df, out / _TILT_PNG, limit_deg=tilt_limit_deg, title=title
-    )
-    if tilt is not None:
-        parts += [
-            "## Trunk tilt vs terrain severity",
-            "",
-            "The largest trunk tilt of each rollout; crosses failed. Rollouts above the "
-            "dashed line failed by `tilt`.",
-            "",
-            f"![largest trunk tilt vs severity]({tilt.name})",
-            "",
-        ]
+    parts += _tilt_md(df, out, tilt_limit_deg, title)
     settings_md = _settings_md(df, settings)
     if settings_md:
         parts += ["## Settings of this run", "", settings_md, ""]

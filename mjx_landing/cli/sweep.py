@@ -214,32 +214,10 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
 
     def finish(df):
         from mjx_landing.analysis import report  # only where the results are written
-        from mjx_landing.campaign import provenance
-        from mjx_landing.sim import criteria, rollout
-
-        runner_rcfg = rollout.RolloutConfig()  # the runner's: no logs, default criteria
 
         wall = time.perf_counter() - t0
-        # Everything the report says, kept in run.json: `report DIR` rebuilds the same files.
-        rep = {
-            "title": title,
-            "meta": {
-                "device": meta["device"],
-                "seed": spec.seed,
-                **settings,
-                "wall time [s]": round(wall, 1),
-            },
-            "settings": {
-                "success_criteria": criteria.success_criteria(runner_rcfg),
-                "success_criteria_tilt_deg": runner_rcfg.max_tilt_deg,
-                "engine_version": spec_lib.ENGINE_VERSION,
-                "controller": dict(spec.controller),
-                "physics": dict(spec.physics),
-                "packages": {
-                    k: v for k, v in provenance.environment_meta().items() if k not in ("platform",)
-                },
-            },
-        }
+        head = {"device": meta["device"], "seed": spec.seed, **settings}
+        rep = _report_record(spec, title, {**head, "wall time [s]": round(wall, 1)})
         engine.finalize(out, {**meta, "wall_time_s": wall, "report": rep})
         paths = report.write_table2(df, out, **rep)
         names = ", ".join(p.name for p in (paths.md, paths.csv, paths.png, paths.html))
@@ -261,6 +239,29 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
             )
         )
     return 0
+
+
+def _report_record(spec, title: str, meta: dict) -> dict:
+    """Everything the report says (title, metadata, settings), kept in run.json so that
+    `report DIR` rebuilds the same files."""
+    from mjx_landing.campaign import provenance
+    from mjx_landing.campaign import spec as spec_lib
+    from mjx_landing.sim import criteria, rollout
+
+    rcfg = rollout.RolloutConfig()  # the runner's: no logs, default criteria
+    env = provenance.environment_meta()
+    return {
+        "title": title,
+        "meta": meta,
+        "settings": {
+            "success_criteria": criteria.success_criteria(rcfg),
+            "success_criteria_tilt_deg": rcfg.max_tilt_deg,
+            "engine_version": spec_lib.ENGINE_VERSION,
+            "controller": dict(spec.controller),
+            "physics": dict(spec.physics),
+            "packages": {k: v for k, v in env.items() if k != "platform"},
+        },
+    }
 
 
 def _estimate_error(args: argparse.Namespace) -> str | None:
