@@ -124,3 +124,34 @@ def test_report_refuses_foreign_damaged_partial_and_doe_folders(tmp_path, capsys
     (doe / "doe.json").write_text("{}")
     assert cli.main(["report", str(doe)]) == 2
     assert "design-of-experiments folder" in capsys.readouterr().err
+
+
+def test_writes_do_not_follow_links_and_orphan_temps_are_removed(tmp_path):
+    import os
+    import platform
+
+    from mjx_landing.config import files
+
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep me")
+    out = tmp_path / "out"
+    out.mkdir()
+    target = out / "table2.md"
+    # a link planted at the predictable temp name, and one at the destination
+    files.temp_name(target).symlink_to(victim)
+    files.write_text(target, "report")
+    assert victim.read_text() == "keep me" and target.read_text() == "report"
+    (out / "run.json").symlink_to(victim)
+    files.write_text(out / "run.json", "{}")
+    assert victim.read_text() == "keep me" and not (out / "run.json").is_symlink()
+    # a temp file of a dead process of this host is removed when a run takes the folder
+    dead = out / f".chunk.parquet.{platform.node()}.{2**22 + 12345}.tmp"
+    live = out / f".chunk.parquet.{platform.node()}.{os.getpid()}.tmp"
+    other = out / ".chunk.parquet.otherhost.1.tmp"
+    for p in (dead, live, other):
+        p.write_bytes(b"x")
+    from mjx_landing.campaign import lock
+
+    with lock.hold(out):
+        pass
+    assert not dead.exists() and live.exists() and other.exists()

@@ -332,7 +332,7 @@ def write_table2(
         "label",
         [stats.row_label(v, g) for v, g in zip(cells["variant"], cells["gains"], strict=True)],
     )
-    cells.to_csv(paths.csv, index=False)
+    files.write_text(paths.csv, cells.to_csv(index=False))
 
     wide = stats.table2(df, method=method, alpha=alpha)
     comp = stats.comparisons(df)

@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from mjx_landing.analysis import stats  # noqa: E402
+from mjx_landing.config import files  # noqa: E402
 
 __all__ = [
     "SEVERITY_AXES",
@@ -140,7 +141,7 @@ def plot_success_vs_severity(
     fig.suptitle(title or "Success ratio vs terrain severity")
     fig.tight_layout(rect=(0, 0.08 if have and exps else 0, 1, 1))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    files.atomic_write(path, lambda f: fig.savefig(f, dpi=120, format="png"))
     plt.close(fig)
     return path
 
@@ -195,6 +196,6 @@ def plot_tilt_vs_severity(
     fig.suptitle(title or "Largest trunk tilt vs terrain severity")
     fig.tight_layout(rect=(0, 0.08, 1, 1))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    files.atomic_write(path, lambda f: fig.savefig(f, dpi=120, format="png"))
     plt.close(fig)
     return path

@@ -22,6 +22,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+from mjx_landing.config import files
 from mjx_landing.errors import InvalidConfig
 
 __all__ = ["LOCK_RE", "FolderBusy", "hold", "lock_path"]
@@ -114,6 +115,9 @@ def hold(out: str | Path, process_id: int = 0, num_processes: int = 1) -> Iterat
         os.ftruncate(fd, 0)
         os.write(fd, json.dumps(info).encode("utf-8"))
         _held[path] = fd
+        # what killed runs of this host left half-written (the lock says none is running)
+        for folder in (out, out / "shards"):
+            files.remove_orphan_temps(folder)
         yield path
     finally:
         _held.pop(path, None)

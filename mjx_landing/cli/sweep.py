@@ -121,19 +121,22 @@ def chunking(spec, out: Path, chunk_size: int | None, on_gpu: bool, n_local: int
     return spec
 
 
-def _dry_run_spec(spec, out: Path, args: argparse.Namespace):
-    """What a dry run checks beyond the sweep file: every terrain preset with its
-    overrides (as the run will build them), then the chunking the run would use on the
-    device found here (imports JAX, after every file has been checked)."""
-    from mjx_landing.sim import runner as experiment
+def check_presets(spec) -> None:
+    """Every terrain preset of the sweep with its overrides, as the run will build them:
+    `InvalidConfig` naming the experiment (no JAX, no MuJoCo)."""
+    from mjx_landing.errors import InvalidConfig
+    from mjx_landing.plant.terrain import preset
 
     for e in spec.experiments:
         try:
-            experiment.load_terrain(e.terrain, e.overrides_dict)
-        except Exception as err:  # the preset's own sentence, with the experiment named
-            from mjx_landing.errors import InvalidConfig
-
+            preset.load_with_overrides(e.terrain, e.overrides_dict)
+        except InvalidConfig as err:
             raise InvalidConfig(f"experiment {e.name!r}: {err}") from None
+
+
+def _dry_run_spec(spec, out: Path, args: argparse.Namespace):
+    """The chunking the run would use on the device found here (imports JAX, after every
+    file has been checked)."""
     import jax
 
     on_gpu = jax.default_backend() != "cpu"
@@ -166,6 +169,7 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
             f"the sweep has {spec.n_rollouts:,} rollouts, more than {spec_lib.MAX_ROLLOUTS:,}; "
             "lower its terrains or split it into several sweeps."
         )
+    check_presets(spec)  # before sweep.json is written or JAX starts
     if args.dry_run:
         spec = _dry_run_spec(spec, out, args)
         engine.run_sweep(

@@ -10,6 +10,7 @@ import json
 import math
 import os
 import platform
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
@@ -83,13 +84,25 @@ def fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
+def temp_name(path: Path) -> Path:
+    """The temporary file `atomic_write` writes ``path`` through: host and pid in its
+    name, since workers on several hosts may share a folder (network file system)."""
+    return path.with_name(f".{path.name}.{platform.node()}.{os.getpid()}.tmp")
+
+
 def atomic_write(path: Path, write: Callable[[IO[bytes]], Any]) -> None:
-    """Write through ``write(fileobj)`` to a temp file beside ``path``, fsync, replace."""
+    """Write through ``write(fileobj)`` to a temp file beside ``path``, fsync, replace.
+
+    Links are never followed: the temp file is created anew (a link planted at its
+    predictable name is removed, not written through), and the rename replaces a link at
+    ``path`` itself rather than the file it points to."""
     path = Path(path)
-    # host and pid: workers on several hosts may share the folder (network file system)
-    tmp = path.with_name(f".{path.name}.{platform.node()}.{os.getpid()}.tmp")
+    tmp = temp_name(path)
     try:
-        with open(tmp, "wb") as f:
+        if tmp.is_symlink() or tmp.exists():
+            tmp.unlink()
+        flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+        with os.fdopen(os.open(tmp, flags, 0o644), "wb") as f:
             write(f)
             f.flush()
             os.fsync(f.fileno())
@@ -104,6 +117,33 @@ def write_text(path: Path, text: str) -> Path:
     """Write a UTF-8 text file atomically; returns its path."""
     atomic_write(Path(path), lambda f: f.write(text.encode("utf-8")))
     return Path(path)
+
+
+_TMP_RE = re.compile(r"^\..+\.(?P<pid>\d+)\.tmp$")
+
+
+def remove_orphan_temps(folder: Path) -> list[Path]:
+    """Delete the temp files in ``folder`` left by dead processes of this host (a killed
+    run); another host's or a live process's are kept. Returns what was removed."""
+    removed = []
+    try:
+        names = list(Path(folder).iterdir())
+    except OSError:
+        return removed
+    for p in names:
+        m = _TMP_RE.match(p.name)
+        if not m or not p.name.endswith(f".{platform.node()}.{m.group('pid')}.tmp"):
+            continue
+        try:
+            os.kill(int(m.group("pid")), 0)
+            continue  # alive
+        except ProcessLookupError:
+            pass
+        except PermissionError:
+            continue  # alive, another user's
+        p.unlink(missing_ok=True)
+        removed.append(p)
+    return removed
 
 
 def write_json(path: Path, obj: Any, *, strict: bool = False) -> Path:

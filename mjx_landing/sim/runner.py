@@ -63,19 +63,8 @@ class ChunkProgram:
 
 
 def load_terrain(ref: str, overrides: dict | None) -> terrain_lib.TerrainPreset:
-    """A preset by name or path, with field overrides (e.g. {"height_range": [0, 0.02]})."""
-    preset = terrain_lib.load_preset(ref)
-    if overrides:
-        fields = dict(preset.__dict__)
-        for k, v in overrides.items():
-            if k not in fields:
-                raise InvalidConfig(
-                    f"terrain override {k!r} is not a field of preset {preset.name!r}: "
-                    f"use one of {', '.join(sorted(fields))}."
-                )
-            fields[k] = tuple(v) if isinstance(v, list) else v
-        preset = type(preset)(**fields)
-    return preset
+    """A preset by name or path, with field overrides (`plant.terrain.load_with_overrides`)."""
+    return terrain_lib.load_with_overrides(ref, overrides)
 
 
 def _ref_key(terrain_ref: str, overrides: dict, steps: int) -> tuple:

@@ -48,6 +48,7 @@ from mjx_landing.plant.terrain.preset import (
     TerrainPreset,
     list_presets,
     load_preset,
+    load_with_overrides,
 )
 from mjx_landing.plant.terrain.sampling import (
     TerrainSample,
@@ -97,6 +98,7 @@ __all__ = [
     "heightmap_png",
     "list_presets",
     "load_preset",
+    "load_with_overrides",
     "max_tile_pairs",
     "sample_batch",
     "sample_terrain",

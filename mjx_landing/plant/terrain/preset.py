@@ -15,7 +15,15 @@ from mjx_landing.config.files import read_toml
 from mjx_landing.config.validate import is_finite, is_int
 from mjx_landing.errors import InvalidConfig
 
-__all__ = ["KINDS", "PRESETS", "PRESET_DIR", "TerrainPreset", "list_presets", "load_preset"]
+__all__ = [
+    "KINDS",
+    "PRESETS",
+    "PRESET_DIR",
+    "TerrainPreset",
+    "list_presets",
+    "load_preset",
+    "load_with_overrides",
+]
 
 PRESET_DIR = paths.terrains_dir()
 KINDS = ("tiles", "obstacle", "flat")
@@ -174,3 +182,20 @@ def load_preset(name_or_path: str | Path) -> TerrainPreset:
         return TerrainPreset(**data)
     except InvalidConfig as e:
         raise InvalidConfig(f"Terrain preset file {path}: {e}") from None
+
+
+def load_with_overrides(ref: str | Path, overrides: dict | None) -> TerrainPreset:
+    """A preset by name or path, with field overrides (e.g. {"height_range": [0, 0.02]}),
+    checked as the preset's own fields are."""
+    preset = load_preset(ref)
+    if overrides:
+        fields = dict(preset.__dict__)
+        for k, v in overrides.items():
+            if k not in fields:
+                raise InvalidConfig(
+                    f"terrain override {k!r} is not a field of preset {preset.name!r}: "
+                    f"use one of {', '.join(sorted(fields))}."
+                )
+            fields[k] = tuple(v) if isinstance(v, list) else v
+        preset = type(preset)(**fields)
+    return preset
