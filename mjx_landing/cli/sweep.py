@@ -78,6 +78,12 @@ def add_report_parser(subparsers) -> None:
 
 def _run_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="output directory (resumable)")
+    p.add_argument(
+        "--no-progress", action="store_true",
+        help="no progress from inside the compiled loop: the program then goes into the "
+        "persistent compile cache, so a rerun or resume loads it instead of compiling "
+        "(JAX keeps no program with a host callback); default: progress on",
+    )  # fmt: skip
     p.add_argument("--dry-run", action="store_true", help="print the plan, run nothing")
     p.add_argument(
         "--estimate", type=float, default=None,
@@ -194,6 +200,7 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
         wcfg=spec.wbc_config(),
         params=spec.physics_params(),
         experiments=spec.experiments,
+        progress=not getattr(args, "no_progress", False),
     )
     settings = _settings_lines(spec)
     for label, text in settings.items():

@@ -196,6 +196,7 @@ class ChunkRunner:
         batch_size: int,
         *,
         log_every: int = 0,
+        progress: bool = True,
         verbose: bool = True,
         devices=None,
         gait_overrides: dict | None = None,
@@ -207,6 +208,10 @@ class ChunkRunner:
         if self.batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size!r}")
         self.log_every = log_every
+        # Progress from inside the loop is a host callback, and JAX does not keep programs
+        # with host callbacks in its persistent compilation cache: off, a rerun or a
+        # resumed sweep loads the program instead of compiling it.
+        self.progress = bool(progress)
         self.verbose = verbose
         self.devices = sharding.resolve_devices(devices)
         self.compiled_batch_size = sharding.round_up(self.batch_size, len(self.devices))
@@ -253,7 +258,7 @@ class ChunkRunner:
         self._keys[ref_key] = key
         if key in self._cache:
             return self._cache[key]
-        rcfg = rollout.RolloutConfig(log_every=self.log_every)
+        rcfg = rollout.RolloutConfig(log_every=self.log_every, progress=self.progress)
         setup = WalkSetup.create(
             "HS", steps, m_c=m_c, rcfg=rcfg, wcfg=self.wcfg, **self.gait_overrides
         )
