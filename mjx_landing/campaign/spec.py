@@ -214,10 +214,7 @@ class SweepSpec:
 
 def resolve_sweep_path(name_or_path: str | Path) -> Path:
     """A bare name (``"table2"``) means ``sweeps/NAME.toml``; anything else is a path."""
-    s = str(name_or_path)
-    if isinstance(name_or_path, Path) or s.endswith(".toml") or "/" in s or "\\" in s:
-        return Path(s)
-    return paths.sweeps_dir() / f"{s}.toml"
+    return paths.sweep_file(name_or_path)
 
 
 def load_sweep(path: str | Path, overrides: Mapping[str, Any] | None = None) -> SweepSpec:
@@ -278,10 +275,8 @@ def _list_field(d: Mapping, key: str, src: str, default: list | None, hint: str)
 
 
 def terrain_path(ref: str) -> Path:
-    """The file of a terrain preset reference: a path, or a name in ``terrains/``."""
-    if ref.endswith(".toml") or "/" in ref or "\\" in ref:
-        return Path(ref)
-    return paths.terrains_dir() / f"{ref}.toml"
+    """The file of a terrain preset reference (`config.paths.preset_file`)."""
+    return paths.preset_file(ref)
 
 
 def _terrain_ok(ref: str) -> bool:

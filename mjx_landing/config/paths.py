@@ -28,6 +28,25 @@ def data_dir(kind: str) -> Path:
     return Path(__file__).resolve().parents[2] / kind
 
 
+def is_path_ref(ref: str | Path) -> bool:
+    """Whether a reference to a preset or sweep is a file path (``.toml``, a folder in
+    it) rather than the name of a shipped one."""
+    s = str(ref)
+    return isinstance(ref, Path) or s.endswith(".toml") or "/" in s or "\\" in s
+
+
+def preset_file(ref: str | Path) -> Path:
+    """The file of a terrain preset reference: a path as given, or ``terrains/NAME.toml``
+    for a shipped preset's name."""
+    return Path(ref) if is_path_ref(ref) else terrains_dir() / f"{ref}.toml"
+
+
+def sweep_file(ref: str | Path) -> Path:
+    """The file of a sweep (or DOE config) reference: a path as given, or
+    ``sweeps/NAME.toml`` for a shipped one's name."""
+    return Path(ref) if is_path_ref(ref) else sweeps_dir() / f"{ref}.toml"
+
+
 def models_dir() -> Path:
     return data_dir("models")
 

@@ -155,8 +155,7 @@ def load_preset(name_or_path: str | Path) -> TerrainPreset:
     unreadable, not TOML, has an unknown key or an invalid value.
     """
     s = str(name_or_path)
-    is_path = isinstance(name_or_path, Path) or s.endswith(".toml") or "/" in s or "\\" in s
-    path = Path(s) if is_path else PRESET_DIR / f"{s}.toml"
+    path = paths.preset_file(name_or_path)
     if not path.is_file():
         known = ", ".join(list_presets()) or "none"
         raise InvalidConfig(

@@ -172,7 +172,7 @@ class DoeConfig:
 
 
 def _is_path(ref: str) -> bool:
-    return ref.endswith(".toml") or "/" in ref or "\\" in ref
+    return paths.is_path_ref(ref)
 
 
 def _table(d: Mapping, key: str, allowed: Sequence[str] | None, src: str) -> dict:
@@ -210,9 +210,7 @@ def _check_top(d: Any, src: str) -> dict[str, Any]:
 
 
 def _terrain_exists(ref: str) -> bool:
-    if _is_path(ref):
-        return Path(ref).is_file()
-    return (paths.terrains_dir() / f"{ref}.toml").is_file()
+    return paths.preset_file(ref).is_file()
 
 
 def _check_terrain(d: Mapping, src: str, terrain: str | None) -> str:

@@ -98,10 +98,8 @@ def config_json(cfg: TuneConfig) -> dict:
 
 
 def preset_path(ref: str) -> Path:
-    """The TOML file of a terrain preset name or path."""
-    if ref.endswith(".toml") or "/" in ref or "\\" in ref:
-        return Path(ref)
-    return paths.terrains_dir() / f"{ref}.toml"
+    """The TOML file of a terrain preset name or path (`config.paths.preset_file`)."""
+    return paths.preset_file(ref)
 
 
 def default_landing(ref: str) -> int:
