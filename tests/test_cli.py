@@ -103,7 +103,8 @@ def test_controller_flag_is_checked_and_recorded(tmp_path, capsys):
         ["table2", "--terrains", "1", "--controller", "qp_iterations=-1", "--out", str(out)],
         capsys,
     )
-    assert code == 2 and "qp_iterations must be an integer >= 0" in err and not out.exists()
+    assert code == 2 and "qp_iterations must be an integer within 1..100" in err
+    assert not out.exists()
     code, err = _run(
         ["table2", "--terrains", "1", "--controller", "qp_split", "--out", str(out)], capsys
     )

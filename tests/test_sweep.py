@@ -451,12 +451,13 @@ def test_dry_run_writes_nothing_and_reports_counts(spec, tmp_path, capsys):
         ),
         ({"controller": 3}, ["'controller'", "table of WBCConfig fields"]),
         ({"controller": {"speed": 2}}, ["'controller'", "unknown key", "speed", "qp_iterations"]),
-        ({"controller": {"qp_iterations": -1}}, ["'controller'", "qp_iterations", ">= 0"]),
+        ({"controller": {"qp_iterations": -1}}, ["'controller'", "qp_iterations", "within 1..100"]),
         ({"controller": {"qp_split": 1}}, ["'controller'", "qp_split", "True or False"]),
         ({"physics": 4}, ["'physics'", "solver_iterations, ls_iterations"]),
         ({"physics": {"timestep": 0.001}}, ["'physics'", "unknown key", "timestep"]),
-        ({"physics": {"ls_iterations": 0}}, ["'physics.ls_iterations'", "integer >= 1"]),
-        ({"physics": {"solver_iterations": 2.5}}, ["'physics.solver_iterations'", ">= 1"]),
+        ({"physics": {"ls_iterations": 0}}, ["'physics.ls_iterations'", "within 1..1000"]),
+        ({"physics": {"solver_iterations": 2.5}}, ["'physics.solver_iterations'", "1..1000"]),
+        ({"physics": {"solver_iterations": 10**9}}, ["'physics.solver_iterations'", "1..1000"]),
         ({"physics": {"solver_iterations": True}}, ["'physics.solver_iterations'"]),
         ({"colour": "red"}, ["unknown field", "'colour'", "allowed fields are name"]),
         ({"name": ""}, ["'name'"]),
@@ -541,7 +542,7 @@ def test_parse_fields():
         with pytest.raises(InvalidConfig, match=words):
             settings.parse_fields(bad)
     # A word where a number belongs is the controller's to refuse, with a sentence.
-    with pytest.raises(InvalidConfig, match="w_com must be a finite number"):
+    with pytest.raises(InvalidConfig, match="w_com must be a number within 0..1e"):
         settings.controller_config(settings.parse_fields("w_com=fast"))
 
 

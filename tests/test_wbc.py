@@ -152,7 +152,11 @@ def test_joint_limits_as_bounds_and_optional_torque_rows(setup):
     [
         ({"torque_limits_in_qp": 1}, "True or False"),
         ({"qp_iterations": -1}, "qp_iterations"),
-        ({"qp_unroll": 0}, "qp_unroll must be an integer >= 1"),
+        ({"qp_unroll": 0}, "qp_unroll must be an integer within 1..100"),
+        ({"qp_iterations": 0}, "qp_iterations must be an integer within 1..100"),
+        ({"qp_iterations": 10**9}, "qp_iterations must be an integer within 1..100"),
+        ({"com_kp": 1e300}, "com_kp must be a number within 0..1e\\+09"),
+        ({"w_com": [1.0]}, "w_com must be a number"),
         ({"qp_correctors": 1.5}, "qp_correctors"),
         ({"qp_split": "yes"}, "qp_split must be True or False"),
         ({"w_com": float("nan")}, "w_com"),

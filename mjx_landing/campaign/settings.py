@@ -15,6 +15,9 @@ from typing import Any
 from mjx_landing.config.validate import is_int
 from mjx_landing.errors import InvalidConfig
 
+#: Most constraint-solver iterations a sweep may ask for: MuJoCo's own default is 100.
+MAX_SOLVER_ITERATIONS = 1000
+
 
 def _fail(source: str, msg: str) -> InvalidConfig:
     return InvalidConfig(f"{source}: {msg}")
@@ -69,8 +72,12 @@ def parse_physics(raw: Any, src: str) -> tuple[tuple[str, Any], ...]:
     check_table(raw, src, "physics", f"of {listed}", PHYSICS_FIELDS,
                  f"{listed} (MJX's constraint-solver caps)")  # fmt: skip
     for k, v in raw.items():
-        if not is_int(v) or v < 1:
-            raise _fail(src, f"field 'physics.{k}' must be an integer >= 1, got {v!r}.")
+        if not is_int(v) or not 1 <= v <= MAX_SOLVER_ITERATIONS:
+            raise _fail(
+                src,
+                f"field 'physics.{k}' must be an integer within 1..{MAX_SOLVER_ITERATIONS}, "
+                f"got {v!r}.",
+            )
     if not raw:
         return ()
     from mjx_landing.plant.model import HumanoidParams  # imports MuJoCo: only where it is set

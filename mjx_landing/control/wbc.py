@@ -117,21 +117,33 @@ class WBCConfig:
                         f"JAX's backend here is {jax.default_backend()!r}: leave qp_factor "
                         "out (auto) or set it to xla."
                     )
-            elif name in ("qp_iterations", "qp_correctors", "qp_unroll"):
-                low = 1 if name == "qp_unroll" else 0
-                if not isinstance(value, int) or isinstance(value, bool) or value < low:
+            elif name in _COUNT_BOUNDS:
+                low, high = _COUNT_BOUNDS[name]
+                if (
+                    not isinstance(value, int)
+                    or isinstance(value, bool)
+                    or not low <= value <= high
+                ):
                     raise InvalidConfig(
-                        f"WBCConfig.{name} must be an integer >= {low}, got {value!r}."
+                        f"WBCConfig.{name} must be an integer within {low}..{high}, got {value!r}."
                     )
             elif (
                 isinstance(value, bool | str)
-                or not (float(value) >= 0.0)
-                or value != value
-                or value == float("inf")
+                or not isinstance(value, int | float)
+                or not (0.0 <= float(value) <= MAX_GAIN_OR_WEIGHT)
             ):
                 raise InvalidConfig(
-                    f"WBCConfig.{name} must be a finite number >= 0, got {value!r}."
+                    f"WBCConfig.{name} must be a number within 0..{MAX_GAIN_OR_WEIGHT:g}, got "
+                    f"{value!r}."
                 )
+
+
+#: Iteration counts a controller may have: at least one QP iteration (0 would return the
+#: start point as a solution), at most what any QP here needs many times over.
+_COUNT_BOUNDS = {"qp_iterations": (1, 100), "qp_correctors": (0, 10), "qp_unroll": (1, 100)}
+#: Largest gain or weight: far above any used (1e4 at most), small enough that float32
+#: products of it stay finite.
+MAX_GAIN_OR_WEIGHT = 1e9
 
 
 class TaskRefs(NamedTuple):
