@@ -10,5 +10,8 @@ setup(
     packages=find_packages(include=["mjx_landing", "mjx_landing.*"])
     + [f"mjx_landing._data.{d}" for d in DATA],
     package_dir={f"mjx_landing._data.{d}": d for d in DATA},
-    package_data={"mjx_landing": ["py.typed"], **{f"mjx_landing._data.{d}": g for d, g in DATA.items()}},
+    package_data={
+        "mjx_landing": ["py.typed"],
+        **{f"mjx_landing._data.{d}": globs for d, globs in DATA.items()},
+    },
 )
