@@ -56,7 +56,7 @@ def test_help_version_and_info(capsys):
         (["bench", "--controller", "speed=3"], "unknown key(s) speed"),
         (["bench", "--physics", "ls_iterations=0"], "'physics.ls_iterations' must be"),
         (["bench", "--physics", "timestep=1"], "unknown key(s) timestep"),
-        (["table2", "--physics", "solver_iterations=-4", "--out", "x"], "integer >= 1"),
+        (["table2", "--physics", "solver_iterations=-4", "--out", "x"], "integer within 1..1000"),
     ],
 )
 def test_bad_arguments_exit_with_a_sentence(argv, words, capsys):
