@@ -31,8 +31,3 @@ def parse_variant(name: str) -> Variant:
     if name not in VARIANTS:
         raise InvalidConfig(f"unknown variant {name!r}; use one of {', '.join(VARIANTS)}.")
     return Variant(name, "HS" if name.startswith("HS") else "FF", name.endswith("+HAC"))
-
-
-def variant_rank(name: str) -> int:
-    """Position of a variant in Table II order (unknown names after the known ones)."""
-    return VARIANTS.index(name) if name in VARIANTS else len(VARIANTS)

@@ -267,15 +267,9 @@ def replay(
         "differences": diffs,
         "replayed_with": f"its whole chunk ({len(run_jobs)} rollouts)" if whole else "alone",
         "metric_rtol": rtol,
-        "stored": {k: _plain(v) for k, v in stored.items()},
-        "replayed": {k: _plain(v) for k, v in new.items()},
+        "stored": dict(stored.items()),
+        "replayed": dict(new.items()),
         "files": {k: str(v) for k, v in res.files.items()},
     }
     res.files["record"] = files.write_json(out / "replay.json", record, strict=True)
     return res
-
-
-def _plain(v):
-    if isinstance(v, np.generic):
-        return v.item()
-    return v

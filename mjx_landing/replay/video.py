@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import os
 import warnings
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +19,6 @@ import numpy as np
 __all__ = [
     "FORCE_SCALE_M_PER_N",
     "ensure_gl_backend",
-    "frame_indices",
     "frame_strip",
     "render_frames",
     "write_video",
@@ -58,13 +56,10 @@ def _arrow(scene, start: np.ndarray, force: np.ndarray) -> None:
 def _see_through_robot(m) -> None:
     """Robot geoms half transparent, so the force arrows at the soles show through the
     legs (the arrows run up along the shanks)."""
-    import mujoco
-
     for g in range(m.ngeom):
         if m.geom_bodyid[g] != 0 and m.body_weldid[m.geom_bodyid[g]] != 0:
             m.geom_rgba[g, 3] = min(m.geom_rgba[g, 3], 0.5)
     m.vis.global_.fovy = 40.0
-    del mujoco
 
 
 def _label(frame: np.ndarray, text: str, failed: bool) -> np.ndarray:
@@ -149,15 +144,6 @@ def write_video(path: str | Path, frames, fps: float) -> tuple[Path, int]:
             out.append_data(frame)
             n += 1
     return path, n
-
-
-def frame_indices(time_s: Sequence[float], fps: float) -> np.ndarray:
-    """Indices of the log samples to show at ``fps`` (the log's own rate or less)."""
-    t = np.asarray(time_s, float)
-    if t.size < 2:
-        return np.arange(t.size)
-    want = np.arange(t[0], t[-1] + 1e-9, 1.0 / fps)
-    return np.unique(np.clip(np.searchsorted(t, want), 0, t.size - 1))
 
 
 def frame_strip(
