@@ -17,6 +17,8 @@ from mjx_landing.errors import InvalidConfig
 
 __all__ = [
     "KINDS",
+    "LAYOUTS",
+    "MAX_SEVERITY",
     "PRESETS",
     "PRESET_DIR",
     "TerrainPreset",
@@ -27,10 +29,31 @@ __all__ = [
 
 PRESET_DIR = paths.terrains_dir()
 KINDS = ("tiles", "obstacle", "flat")
+LAYOUTS = ("footstep", "grid")
+#: Highest landing number a preset may name: far above any plan (sweeps walk at most 200
+#: steps), so that a typo is a sentence, not an allocation.
+MAX_LANDINGS = 1000
+MAX_SEVERITY = 10.0
+"""Largest accepted `TerrainPreset.severity`."""
 
-_COMMON_KEYS = ("name", "kind", "description", "tile_length", "tile_width", "tile_thickness")
+_COMMON_KEYS = (
+    "name",
+    "kind",
+    "description",
+    "severity",
+    "tile_length",
+    "tile_width",
+    "tile_thickness",
+)
 _KIND_KEYS = {
-    "tiles": ("height_range", "tilt_range_deg", "first_footstep", "n_footsteps"),
+    "tiles": (
+        "height_range",
+        "tilt_range_deg",
+        "first_footstep",
+        "n_footsteps",
+        "layout",
+        "grid_margin",
+    ),
     "obstacle": ("footstep", "height"),
     "flat": (),
 }
@@ -42,31 +65,54 @@ class TerrainPreset:
 
     Landings are numbered from 1 (the first swing's touchdown); the two initial feet never
     get a tile. Sizes are full sizes of the box (not MuJoCo half sizes).
+
+    ``severity`` scales the same ground continuously: every trial draws the same random
+    numbers whatever the severity, and its tile heights and tilt angles (the obstacle's
+    height) are multiplied by it, so 0 is flat ground and 1 the preset's ranges as given.
+    The range checks (tilt below 45 deg, tiles thick enough) apply to the scaled ranges.
     """
 
     name: str
     """Preset name; part of the random stream of every trial (`sample_terrain`)."""
     kind: str = "tiles"
-    """'tiles' (random tile per landing), 'obstacle' (one flat raised tile), 'flat'."""
+    """'tiles' (random tiles), 'obstacle' (one flat raised tile), 'flat'."""
     height_range: tuple[float, float] = (0.0, 0.0)
-    """m, (min, max) of the tile top height above the floor ('tiles'), uniform."""
+    """m, (min, max) of the tile top height above the floor ('tiles'), uniform, before
+    ``severity`` scales it."""
     tilt_range_deg: tuple[float, float] = (0.0, 0.0)
     """deg, (min, max) of |tilt| about x and about y, drawn independently with a random
-    sign ('tiles'), uniform in magnitude."""
+    sign ('tiles'), uniform in magnitude, before ``severity`` scales it."""
     first_footstep: int = 3
-    """First landing (1-based) that lands on a tile ('tiles')."""
+    """First landing (1-based) on the uneven section ('tiles')."""
     n_footsteps: int = 6
-    """Number of consecutive landings on tiles ('tiles'); default landings 3..8 of 10."""
+    """Number of consecutive landings on the uneven section ('tiles'); default landings
+    3..8 of 10."""
+    layout: str = "footstep"
+    """'footstep': one tile centred under each landing of the uneven section; 'grid': a
+    field of abutting tile_length x tile_width tiles over those landings and both lanes,
+    whatever the footstep plan, its origin shifted at random per trial ('tiles')."""
+    grid_margin: tuple[float, float] = (0.12, 0.16)
+    """m, (x, y): how far the grid reaches at least beyond the planned sole centres of its
+    landings (the random shift of the grid adds up to one cell); the default covers the
+    planned soles and their corner spheres in x and |y| <= 0.25 m for the default lanes
+    (layout 'grid')."""
     footstep: int = 5
     """Landing (1-based) on the obstacle ('obstacle'); default mid-path of 10 landings."""
     height: float = 0.01
-    """m, obstacle top height above the floor ('obstacle'), no tilt (Fig. 5: 1 cm)."""
+    """m, obstacle top height above the floor ('obstacle'), no tilt (Fig. 5: 1 cm), before
+    ``severity`` scales it."""
+    severity: float = 1.0
+    """Factor on every tile height and tilt angle (0 flat, 1 as given, at most
+    `MAX_SEVERITY`); the random draws of a trial do not depend on it."""
     tile_length: float = 0.30
-    """m, tile size along x, centred on the footstep (the sole is 0.22 m long)."""
+    """m, tile size along x: centred on the footstep (the sole is 0.22 m long), or the
+    grid's cell length."""
     tile_width: float = 0.18
-    """m, tile size along y, centred on the footstep's lane (the sole is 0.12 m wide)."""
+    """m, tile size along y: centred on the footstep's lane (the sole is 0.12 m wide), or
+    the grid's cell width."""
     tile_thickness: float = 0.10
-    """m, full box thickness; the bottom must stay under the floor when raised and tilted."""
+    """m, full box thickness; the bottom must stay under the floor when raised and tilted
+    (`min_thickness`)."""
     description: str = ""
     """Free text."""
 
@@ -78,25 +124,43 @@ class TerrainPreset:
             fail("name", "must be a non-empty string")
         if self.kind not in KINDS:
             fail("kind", f"is unknown; use one of {', '.join(map(repr, KINDS))}")
+        if self.layout not in LAYOUTS:
+            fail("layout", f"is unknown; use one of {', '.join(map(repr, LAYOUTS))}")
+        if self.layout == "grid" and self.kind != "tiles":
+            fail("layout", "needs kind 'tiles' (only random tiles come as a grid)")
         if not isinstance(self.description, str):
             fail("description", "must be a string")
-        for f, unit in (("height_range", "m"), ("tilt_range_deg", "deg")):
+        if not (is_finite(self.severity) and 0.0 <= self.severity <= MAX_SEVERITY):
+            fail("severity", f"must be a finite number from 0 to {MAX_SEVERITY:g}")
+        object.__setattr__(self, "severity", float(self.severity))
+        for f, unit in (("height_range", "m"), ("tilt_range_deg", "deg"), ("grid_margin", "m")):
             v = getattr(self, f)
             ok = (
                 isinstance(v, tuple | list)
                 and len(v) == 2
-                and all(is_finite(x) for x in v)
-                and 0.0 <= v[0] <= v[1]
+                and all(is_finite(x) and x >= 0.0 for x in v)
+                and (f == "grid_margin" or v[0] <= v[1])
             )
+            if not ok and f == "grid_margin":
+                fail(f, "must be [x, y] in m, both >= 0")
             if not ok:
                 fail(f, f"must be [min, max] in {unit} with 0 <= min <= max")
             object.__setattr__(self, f, (float(v[0]), float(v[1])))
         if self.tilt_range_deg[1] >= 45.0:
             fail("tilt_range_deg", "must stay below 45 deg")
+        if self.max_tilt_deg >= 45.0:
+            fail(
+                "severity",
+                f"scales the largest tilt {self.tilt_range_deg[1]:g} deg to "
+                f"{self.max_tilt_deg:g} deg; keep severity x the largest tilt below 45 deg",
+            )
         for f in ("first_footstep", "n_footsteps", "footstep"):
             v = getattr(self, f)
-            if not (is_int(v) and v >= 1):
-                fail(f, "must be an integer >= 1 (landings are numbered from 1)")
+            if not (is_int(v) and 1 <= v <= MAX_LANDINGS):
+                fail(
+                    f,
+                    f"must be an integer within 1..{MAX_LANDINGS} (landings are numbered from 1)",
+                )
         for f in ("height", "tile_length", "tile_width", "tile_thickness"):
             v = getattr(self, f)
             if not is_finite(v):
@@ -107,35 +171,66 @@ class TerrainPreset:
         for f in ("tile_length", "tile_width", "tile_thickness"):
             if not getattr(self, f) > 0.0:
                 fail(f, "must be positive (m)")
-        if self.kind != "flat" and self.tile_thickness < self.max_rise():
+        if self.kind != "flat" and self.tile_thickness < self.min_thickness():
             fail(
                 "tile_thickness",
-                f"is too thin: a raised, tilted tile's bottom would lift off the floor; "
-                f"make it at least {self.max_rise():.4f} m",
+                f"is too thin: a raised, tilted tile's bottom would lift off the floor at "
+                f"severity {self.severity:g}; make it at least {self.min_thickness():.4f} m",
             )
 
     @property
     def n_tiles(self) -> int:
-        """Number of tiles (static for the preset)."""
+        """Number of tiles (static for the preset) of the footstep layout, the obstacle and
+        flat ground; a grid's depends on the plan (`tile_layout`)."""
+        if self.layout == "grid":
+            raise InvalidConfig(
+                f"preset {self.name!r} has a grid layout whose tile count depends on the gait "
+                f"plan; read it from tile_layout(preset, footstep_pos, footstep_foot)."
+            )
         return {"tiles": self.n_footsteps, "obstacle": 1, "flat": 0}[self.kind]
 
     @property
     def landings(self) -> tuple[int, ...]:
-        """1-based landing numbers that get a tile, in order."""
+        """1-based landing numbers on the uneven section (each under a tile of the footstep
+        layout; the grid covers them), in order."""
         if self.kind == "tiles":
             return tuple(range(self.first_footstep, self.first_footstep + self.n_footsteps))
         if self.kind == "obstacle":
             return (self.footstep,)
         return ()
 
-    def max_rise(self) -> float:
-        """m, highest point any tile's top face can reach (height + tilted corner)."""
+    @property
+    def max_tilt_deg(self) -> float:
+        """deg, largest |tilt| about x or y a tile can get: severity x the range's max."""
+        return self.severity * self.tilt_range_deg[1] if self.kind == "tiles" else 0.0
+
+    @property
+    def max_top_height(self) -> float:
+        """m, highest tile top-centre height a trial can draw (severity applied)."""
         if self.kind == "obstacle":
-            return self.height
+            return self.severity * self.height
         if self.kind == "flat":
             return 0.0
-        s = math.sin(math.radians(self.tilt_range_deg[1]))
-        return self.height_range[1] + 0.5 * (self.tile_length + self.tile_width) * s
+        return self.severity * self.height_range[1]
+
+    def max_rise(self) -> float:
+        """m, highest point any tile's top face can reach (height + tilted corner), with
+        ``severity`` applied."""
+        if self.kind != "tiles":
+            return self.max_top_height
+        s = math.sin(math.radians(self.max_tilt_deg))
+        return self.max_top_height + 0.5 * (self.tile_length + self.tile_width) * s
+
+    def min_thickness(self) -> float:
+        """m, thinnest tile whose bottom face stays under the floor at every draw.
+
+        With the tile rotation ``R_x(tx) R_y(ty)`` a point ``(u, v, w)`` of the tile frame
+        (origin at the top-face centre) is at height ``h - cos tx sin ty u + sin tx v + cos
+        tx cos ty w``; the highest bottom corner (``w`` = -thickness) is under z = 0 when
+        the thickness is at least `max_rise` / cos^2(max tilt).
+        """
+        c = math.cos(math.radians(self.max_tilt_deg))
+        return self.max_rise() / (c * c)
 
 
 def list_presets() -> list[str]:
@@ -163,7 +258,12 @@ def load_preset(name_or_path: str | Path) -> TerrainPreset:
             f"(packaged presets: {known}); give a preset name or the path of a .toml file."
         )
     data = read_toml(path, "Terrain preset file")
-    kind = data.get("kind", "tiles")
+    if "kind" not in data:
+        raise InvalidConfig(
+            f"Terrain preset file {path} has no field 'kind'; write kind = \"tiles\", "
+            '"obstacle" or "flat" (an empty file is not a terrain).'
+        )
+    kind = data["kind"]
     if kind not in KINDS:
         raise InvalidConfig(
             f"Terrain preset file {path}: field 'kind' = {kind!r} is unknown; "

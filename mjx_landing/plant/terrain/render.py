@@ -1,7 +1,8 @@
 """Exports of one trial's terrain: a standalone MJCF scene and a top-view height map PNG.
 
 Tiles are coloured by top height (viridis, 0 to the highest tile-centre height the
-preset can draw) in both.
+preset can draw at its severity) in both, at the trial's pose (a grid shifted by the
+trial's offset).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ __all__ = ["export_scene", "heightmap_png"]
 
 def _color_top(preset: TerrainPreset) -> float:
     """m, top of the colour scale: the highest tile-centre height the preset can draw."""
-    return preset.height if preset.kind == "obstacle" else preset.height_range[1]
+    return preset.max_top_height
 
 
 def _height_rgba(h: np.ndarray, h_max: float) -> np.ndarray:
@@ -78,12 +79,15 @@ def heightmap_png(
     path: str | Path,
     footstep_pos: np.ndarray | None = None,
     footstep_foot: np.ndarray | None = None,
+    params: HumanoidParams = DEFAULT_PARAMS,
 ) -> Path:
     """Top view (x-y) of one terrain: tiles coloured by top height, tilt arrows and text.
 
     Each arrow points downhill along the tile's top face, its length growing with the
-    slope; the label gives height (cm) and tilts (deg). ``footstep_pos`` (K, 3) and
-    ``footstep_foot`` (K,) optionally mark every footstep (left o, right s).
+    slope. Footstep tiles get a label with height (cm) and tilts (deg); a grid (too many
+    tiles to label) is drawn at the trial's offset, its cells outlined. ``footstep_pos``
+    (K, 3) and ``footstep_foot`` (K,) optionally mark every footstep (left o, right s)
+    and outline its planned sole (``params``' foot size, dashed).
     """
     import matplotlib
 
@@ -94,14 +98,25 @@ def heightmap_png(
     h = np.asarray(sample.height)
     if h.ndim != 1:
         raise InvalidConfig("heightmap_png draws one trial; pass sample_terrain's result.")
+    grid = preset.layout == "grid"
+    center = np.asarray(layout.center) + np.asarray(sample.offset)
     h_max = max(_color_top(preset), 1e-9)
+    fp = None if footstep_pos is None else np.asarray(footstep_pos)
+    xs = np.concatenate([center[:, 0], [] if fp is None else fp[:, 0]])
     fig, ax = plt.subplots(figsize=(11, 3.4), layout="constrained")
     norm = matplotlib.colors.Normalize(0.0, 100 * h_max)
     cmap = matplotlib.colormaps["viridis"]
     for i in range(h.size):
-        (cx, cy), (hx, hy, _) = layout.center[i], layout.half_size[i]
+        (cx, cy), (hx, hy, _) = center[i], layout.half_size[i]
         ax.add_patch(
-            Rectangle((cx - hx, cy - hy), 2 * hx, 2 * hy, fc=cmap(norm(100 * h[i])), ec="k", lw=0.8)
+            Rectangle(
+                (cx - hx, cy - hy),
+                2 * hx,
+                2 * hy,
+                fc=cmap(norm(100 * h[i])),
+                ec="k",
+                lw=0.4 if grid else 0.8,
+            )
         )
         tx, ty = float(sample.tilt_x[i]), float(sample.tilt_y[i])
         # downhill direction of the top face: -(dz/dx, dz/dy) = (n_x, n_y) / n_z
@@ -113,8 +128,10 @@ def heightmap_png(
                 "",
                 xy=(cx + scale * nx / slope, cy + scale * ny / slope),
                 xytext=(cx, cy),
-                arrowprops=dict(arrowstyle="->", color="w", lw=1.5),
+                arrowprops=dict(arrowstyle="->", color="w", lw=0.8 if grid else 1.5),
             )
+        if grid:
+            continue
         above = cy >= 0.0  # label outside the path: left lane above, right lane below
         ax.text(
             cx,
@@ -124,9 +141,21 @@ def heightmap_png(
             va="bottom" if above else "top",
             fontsize=7,
         )
-    if footstep_pos is not None:
-        fp = np.asarray(footstep_pos)
+    if fp is not None:
         ff = np.zeros(len(fp), int) if footstep_foot is None else np.asarray(footstep_foot)
+        length = params.foot_front + params.foot_back
+        for x, y in fp[:, :2]:
+            ax.add_patch(
+                Rectangle(
+                    (x - length / 2, y - params.foot_width / 2),
+                    length,
+                    params.foot_width,
+                    fc="none",
+                    ec="r",
+                    lw=0.8,
+                    ls="--",
+                )
+            )
         for foot, marker, label in ((0, "o", "left footstep"), (1, "s", "right footstep")):
             sel = ff == foot
             ax.plot(fp[sel, 0], fp[sel, 1], marker, mfc="none", mec="r", ms=7, label=label)
@@ -135,16 +164,18 @@ def heightmap_png(
         matplotlib.cm.ScalarMappable(norm, cmap), ax=ax, shrink=0.9, label="top height [cm]"
     )
     ax.set_aspect("equal")
-    xs = np.concatenate([layout.center[:, 0], [] if footstep_pos is None else fp[:, 0]])
     if xs.size:
         ax.set_xlim(xs.min() - 0.3, xs.max() + 0.3)
     ax.set_ylim(-0.42, 0.42)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
+    what = "arrow: downhill" if grid else "label: height, tilt about x / y; arrow: downhill"
+    ox, oy = (100 * float(v) for v in np.asarray(sample.offset))
+    where = f", grid {layout.grid_shape[0]} x {layout.grid_shape[1]} offset {ox:.1f}/{oy:.1f} cm"
     ax.set_title(
-        f"terrain {preset.name!r}: max height {100 * float(sample.max_height):.2f} cm, "
-        f"max tilt {math.degrees(float(sample.max_tilt)):.2f} deg "
-        f"(label: height, tilt about x / y; arrow: downhill)"
+        f"terrain {preset.name!r} (severity {preset.severity:g}{where if grid else ''}): "
+        f"max height {100 * float(sample.max_height):.2f} cm, "
+        f"max tilt {math.degrees(float(sample.max_tilt)):.2f} deg ({what})"
     )
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

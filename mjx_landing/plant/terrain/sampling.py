@@ -4,10 +4,26 @@ A trial's ground is a function of (master seed, trial index, preset name) only
 (`sample_terrain`), so every variant of a trial walks the same ground whatever the batch
 size or device count. `tile_poses` turns a sample into box geom positions and
 quaternions (see the package docstring for the tilt convention).
+
+Two layouts of kind 'tiles' (`TerrainPreset.layout`):
+
+* 'footstep': one tile centred under each landing of the uneven section, on its lane; a
+  planned sole lies on one tile.
+* 'grid': a field of abutting cells (tile_length along x, tile_width along y) over the
+  uneven section's landings and both lanes, laid out independently of where the soles
+  land. Each trial shifts the grid origin by a uniform random offset of up to one cell in
+  x and y (`TerrainSample.offset`), so soles land at every position relative to the tile
+  edges and corners, as on the patchwork terrain of the paper's Fig. 1. The field always
+  covers ``[x_first - margin_x, x_last + margin_x] x [y_min - margin_y, y_max + margin_y]``
+  (planned sole centres of the landings ``first_footstep .. first_footstep + n_footsteps
+  - 1``, `TerrainPreset.grid_margin`); one spare column and row absorb the offset, so the
+  tile count is static per (preset, plan): ``(ceil(span_x / length) + 1) x (ceil(span_y /
+  width) + 1)``.
 """
 
 from __future__ import annotations
 
+import math
 import zlib
 from typing import NamedTuple
 
@@ -18,8 +34,10 @@ from mjx_landing.errors import InvalidConfig
 from mjx_landing.plant.terrain.preset import TerrainPreset
 
 __all__ = [
+    "MAX_GRID_TILES",
     "TerrainSample",
     "TileLayout",
+    "grid_cells",
     "sample_batch",
     "sample_terrain",
     "stable_hash",
@@ -27,24 +45,47 @@ __all__ = [
     "tile_poses",
 ]
 
+MAX_GRID_TILES = 1024
+"""Most tiles a grid may have: each brings 8 contact pairs to the model."""
+
+_NO_GRID = np.zeros(2, dtype=int)
+_NO_GRID.flags.writeable = False
+_NO_OFFSET = np.zeros(2)
+_NO_OFFSET.flags.writeable = False
+
 
 class TileLayout(NamedTuple):
-    """Where the tiles of a preset lie for one gait plan (numpy, n = preset.n_tiles)."""
+    """Where the tiles of a preset lie for one gait plan (numpy, n tiles).
+
+    A grid's tiles are listed column by column along the path: tile ``k`` is in column
+    ``k // ny`` (x) and row ``k % ny`` (y), rows from -y to +y.
+    """
 
     center: np.ndarray
-    """(n, 2) m, tile centre x, y (the footstep's sole centre)."""
+    """(n, 2) m, tile top-face centre x, y before the trial's offset (footstep layout: the
+    footstep's sole centre)."""
     half_size: np.ndarray
     """(n, 3) m, box half sizes (x length, y width, z thickness), as MuJoCo's geom size."""
     footstep: np.ndarray
-    """(n,) int, index of the tile's footstep in ``footstep_pos`` (2 = first landing)."""
+    """(n,) int, index of the tile's footstep in ``footstep_pos`` (2 = first landing); -1
+    for a grid tile (under no particular landing)."""
     foot: np.ndarray
-    """(n,) int, foot whose lane the tile is on: 0 left, 1 right."""
+    """(n,) int, foot whose lane the tile is on: 0 left, 1 right; -1 for a grid tile,
+    which either foot may touch."""
+    grid_shape: np.ndarray = _NO_GRID
+    """(2,) int, (columns along x, rows along y) of a grid; (0, 0) for other layouts."""
+
+
+def grid_cells(span: float, cell: float) -> int:
+    """Cells along one axis of a grid that covers ``span`` m whatever its offset in
+    ``[0, cell)``: ``ceil(span / cell) + 1`` (one spare cell for the offset)."""
+    return math.ceil(span / cell - 1e-9) + 1
 
 
 def tile_layout(
     preset: TerrainPreset, footstep_pos: np.ndarray, footstep_foot: np.ndarray
 ) -> TileLayout:
-    """Tiles under the preset's landings of a plan.
+    """Tiles of the preset for a plan: under its landings, or the grid over them.
 
     ``footstep_pos`` (K, 3) m and ``footstep_foot`` (K,) as in `gait.GaitPlan`: the two
     initial feet, then the landings (landing j is row j + 1).
@@ -64,8 +105,10 @@ def tile_layout(
             f"landings; plan more steps or lower first_footstep / n_footsteps / footstep."
         )
     idx = np.array([j + 1 for j in preset.landings], dtype=int)
-    n = idx.size
     half = np.array([preset.tile_length, preset.tile_width, preset.tile_thickness]) / 2
+    if preset.layout == "grid":
+        return _grid_layout(preset, pos[idx, :2], half)
+    n = idx.size
     return TileLayout(
         center=pos[idx, :2].reshape(n, 2),
         half_size=np.tile(half, (n, 1)),
@@ -74,24 +117,76 @@ def tile_layout(
     )
 
 
+def _grid_layout(preset: TerrainPreset, soles: np.ndarray, half: np.ndarray) -> TileLayout:
+    """The grid over the planned sole centres ``soles`` (m, 2), at offset 0."""
+    cell = 2.0 * half[:2]
+    lo = soles.min(axis=0) - np.asarray(preset.grid_margin)
+    hi = soles.max(axis=0) + np.asarray(preset.grid_margin)
+    nx, ny = (grid_cells(float(hi[a] - lo[a]), float(cell[a])) for a in (0, 1))
+    if nx * ny > MAX_GRID_TILES:
+        raise InvalidConfig(
+            f"Terrain preset {preset.name!r} needs a grid of {nx} x {ny} = {nx * ny} tiles, "
+            f"more than {MAX_GRID_TILES}; use larger tile_length / tile_width or fewer "
+            f"n_footsteps."
+        )
+    # at offset u in [0, cell) the edges are at start - cell + u and start + (n - 1) cell
+    # + u: with start <= lo and start + (n - 1) cell >= hi the field covers [lo, hi];
+    # start = lo - slack / 2 shares the slack (n - 1) cell - (hi - lo) between both ends
+    shape = np.array([nx, ny])
+    start = lo - 0.5 * ((shape - 1) * cell - (hi - lo))
+    x = start[0] + (np.arange(nx) - 0.5) * cell[0]
+    y = start[1] + (np.arange(ny) - 0.5) * cell[1]
+    center = np.stack(np.meshgrid(x, y, indexing="ij"), axis=-1).reshape(nx * ny, 2)
+    n = nx * ny
+    return TileLayout(
+        center=center,
+        half_size=np.tile(half, (n, 1)),
+        footstep=np.full(n, -1, dtype=int),
+        foot=np.full(n, -1, dtype=int),
+        grid_shape=shape.astype(int),
+    )
+
+
 class TerrainSample(NamedTuple):
     """One trial's tile poses (numpy; a leading batch axis B from `sample_batch`)."""
 
     height: np.ndarray
-    """(..., n) m, top-face centre height above the floor."""
+    """(..., n) m, top-face centre height above the floor (severity applied)."""
     tilt_x: np.ndarray
-    """(..., n) rad, tilt about world x."""
+    """(..., n) rad, tilt about world x (severity applied)."""
     tilt_y: np.ndarray
-    """(..., n) rad, tilt about the tile's y (after tilt_x)."""
+    """(..., n) rad, tilt about the tile's y (after tilt_x; severity applied)."""
     max_height: np.ndarray
-    """(...) m, severity: highest tile top centre (0 without tiles)."""
+    """(...) m, the trial's measure of roughness: highest tile top centre (0 without
+    tiles)."""
     max_tilt: np.ndarray
-    """(...) rad, severity: largest |tilt_x| or |tilt_y| (0 without tiles)."""
+    """(...) rad, the trial's measure of roughness: largest |tilt_x| or |tilt_y| (0
+    without tiles)."""
+    offset: np.ndarray = _NO_OFFSET
+    """(..., 2) m, shift of every tile's x, y from `TileLayout.center`: the grid's random
+    origin, each in [0, cell); 0 for the other layouts."""
 
 
 def stable_hash(name: str) -> int:
     """CRC-32 of the UTF-8 name: the same on every run and machine (unlike `hash`)."""
     return zlib.crc32(name.encode("utf-8"))
+
+
+def _check_layout(preset: TerrainPreset, layout: TileLayout) -> None:
+    n = layout.center.shape[0]
+    grid = preset.layout == "grid"
+    ok = bool(np.asarray(layout.grid_shape).prod() == n) if grid else n == preset.n_tiles
+    if grid:
+        ok = (
+            ok
+            and n > 0
+            and np.allclose(2 * layout.half_size[0, :2], (preset.tile_length, preset.tile_width))
+        )
+    if not ok:
+        raise InvalidConfig(
+            f"layout has {n} tiles that are not those of preset {preset.name!r}; "
+            f"build the layout from the same preset with tile_layout."
+        )
 
 
 def sample_terrain(
@@ -100,25 +195,28 @@ def sample_terrain(
     """The terrain of trial ``trial`` under master seed ``seed`` (both integers >= 0).
 
     A function of (seed, trial, preset.name) and the preset's ranges only: not of the
-    batch the trial is drawn in, nor of the order of draws.
+    batch the trial is drawn in, nor of the order of draws. The stream draws the heights,
+    the tilt magnitudes, the tilt signs and (grid only) the grid offset, in that order;
+    ``preset.severity`` multiplies heights and tilts after the draws, so the same trial at
+    another severity is the same ground scaled.
     """
     for label, v in (("seed", seed), ("trial", trial)):
         if not (is_int(v) and v >= 0):
             raise InvalidConfig(f"{label} must be an integer >= 0, got {v!r}.")
+    _check_layout(preset, layout)
     n = layout.center.shape[0]
-    if n != preset.n_tiles:
-        raise InvalidConfig(
-            f"layout has {n} tiles but preset {preset.name!r} has {preset.n_tiles}; "
-            f"build the layout from the same preset with tile_layout."
-        )
+    s = preset.severity
+    offset = _NO_OFFSET
     if preset.kind == "tiles":
         rng = np.random.default_rng([int(seed), int(trial), stable_hash(preset.name)])
-        height = rng.uniform(*preset.height_range, size=n)
-        mag = np.radians(rng.uniform(*preset.tilt_range_deg, size=(2, n)))
+        height = s * rng.uniform(*preset.height_range, size=n)
+        mag = s * np.radians(rng.uniform(*preset.tilt_range_deg, size=(2, n)))
         sign = rng.choice(np.array([-1.0, 1.0]), size=(2, n))
         tilt_x, tilt_y = mag * sign
+        if preset.layout == "grid":
+            offset = rng.uniform(0.0, 1.0, size=2) * (2.0 * layout.half_size[0, :2])
     else:  # the obstacle is deterministic; flat has no tiles
-        height = np.full(n, preset.height)
+        height = np.full(n, s * preset.height)
         tilt_x = tilt_y = np.zeros(n)
     return TerrainSample(
         height=height,
@@ -126,6 +224,7 @@ def sample_terrain(
         tilt_y=tilt_y,
         max_height=np.array(height.max(initial=0.0)),
         max_tilt=np.array(np.maximum(np.abs(tilt_x), np.abs(tilt_y)).max(initial=0.0)),
+        offset=np.array(offset),
     )
 
 
@@ -137,7 +236,8 @@ def sample_batch(
     draws = [sample_terrain(preset, layout, seed, int(t)) for t in trials]
     if not draws:
         n = layout.center.shape[0]
-        return TerrainSample(*(np.zeros((0, n)),) * 3, np.zeros(0), np.zeros(0))
+        empty = (np.zeros((0, n)),) * 3
+        return TerrainSample(*empty, np.zeros(0), np.zeros(0), np.zeros((0, 2)))
     return TerrainSample(*(np.stack(x) for x in zip(*draws, strict=True)))
 
 
@@ -147,15 +247,17 @@ def tile_poses(
     """Box geom centres ``(..., n, 3)`` m and quaternions ``(..., n, 4)`` (w, x, y, z).
 
     ``center`` (n, 2) m is the tiles' x, y (`TileLayout.center`), ``half_thickness``
-    (n,) m their half height. The top-face centre lands at ``(cx, cy, height)``: the box
-    centre sits half a thickness below it along the tilted tile normal.
+    (n,) m their half height. The top-face centre lands at ``(cx + ox, cy + oy,
+    height)`` (``sample.offset``): the box centre sits half a thickness below it along
+    the tilted tile normal.
     """
     tx, ty = np.asarray(sample.tilt_x, float), np.asarray(sample.tilt_y, float)
     cx, sx, cy, sy = np.cos(tx / 2), np.sin(tx / 2), np.cos(ty / 2), np.sin(ty / 2)
     quat = np.stack([cx * cy, sx * cy, cx * sy, sx * sy], axis=-1)  # q_x(tx) q_y(ty)
     # third column of R_x(tx) R_y(ty): the top face's normal in the world
     normal = np.stack([np.sin(ty), -np.sin(tx) * np.cos(ty), np.cos(tx) * np.cos(ty)], axis=-1)
-    xy = np.broadcast_to(np.asarray(center, float), normal.shape[:-1] + (2,))
+    xy = np.asarray(center, float) + np.asarray(sample.offset, float)[..., None, :]
+    xy = np.broadcast_to(xy, normal.shape[:-1] + (2,))
     top = np.concatenate([xy, np.asarray(sample.height, float)[..., None]], axis=-1)
     pos = top - np.asarray(half_thickness, float)[:, None] * normal
     return pos, quat

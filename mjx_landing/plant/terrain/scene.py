@@ -1,10 +1,11 @@
 """The MuJoCo scene with a preset's tiles, and the batched MJX model that poses them.
 
 Tiles are static world geoms with contype = conaffinity = 0 and explicit contact pairs
-only with the four sole spheres of the foot whose lane they are on, because MJX's JAX
-backend evaluates every candidate pair every step. Two MJX model numerics keep the step
-cost near flat ground's (`add_tiles`): ``max_geom_pairs`` (`max_tile_pairs`) and
-``max_contact_points`` (`contact_slots`).
+only with the sole spheres that can reach them (the four of the foot whose lane a
+footstep tile is on; all eight for a grid tile), because MJX's JAX backend evaluates
+every candidate pair every step. Two MJX model numerics keep the step cost bounded
+(`add_tiles`): ``max_geom_pairs`` (`max_tile_pairs`) and ``max_contact_points``
+(`contact_cap`).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ __all__ = [
     "allow_tile_motion",
     "batch_model",
     "build_terrain_model",
+    "contact_cap",
     "contact_slots",
     "max_tile_pairs",
     "tile_geom_ids",
@@ -42,29 +44,79 @@ def _tile_rbound(layout: TileLayout) -> float:
     return float(np.linalg.norm(layout.half_size, axis=1).max(initial=0.0))
 
 
+def _n_spheres() -> int:
+    return len(SIDES) * len(CONTACT_CORNERS)
+
+
 def max_tile_pairs(layout: TileLayout, preset: TerrainPreset, sphere_radius: float) -> int:
     """Sphere-tile pairs MJX must test per step so that no touching pair is left out.
 
-    MJX's ``max_geom_pairs`` keeps the pairs with the smallest bounding-sphere gap
-    ``|c_sphere - c_tile| - (r + R)``. A touching pair has a gap <= 0, and a sphere can
-    have a gap <= 0 with two tiles only if their centres are within 2 (r + R) (plus the
-    centre shift a tilt causes). So 4 spheres x (most same-lane tiles in such a window)
-    per foot, summed over the feet, is enough.
+    MJX's ``max_geom_pairs`` keeps the k pairs with the smallest bounding-sphere gap
+    ``|c_sphere - c_tile| - (r + R)`` (``R`` the box's bounding radius, ``c_tile`` its
+    centre). A touching pair has a gap <= 0, so k is enough when no more than k pairs can
+    have a gap <= 0 at once. A tilt moves a box centre sideways from its top-face centre
+    by at most ``shift = sqrt(2) half_thickness sin(max tilt)`` (at the preset's
+    severity), so a sphere's gap-<=-0 tiles have their top-face centres within ``rho = r
+    + R + shift`` of it in x, y.
+
+    * Footstep layout: such tiles of one lane have centres within ``2 rho`` of each
+      other, so 4 spheres x (most same-lane tiles in such a window) per foot, summed over
+      the feet, is enough: 8 for the packaged presets (one tile per sphere).
+    * Grid: the top-face centres are lattice points (cells ``a`` x ``b``, one offset for
+      all); a disc of radius ``rho`` lies in a ``2 rho`` square, which holds at most
+      ``(floor(2 rho / a) + 1) (floor(2 rho / b) + 1)`` of them: 4 for 10 cm cells and
+      6 cm tiles (``rho`` = 9.05 cm at 5 deg), the four tiles around a corner. Each of
+      the 8 sole spheres may touch any tile, so the bound is 8 x that: 32.
     """
-    if layout.center.shape[0] == 0:
+    n = layout.center.shape[0]
+    if n == 0:
         return 0
     big_r = _tile_rbound(layout)
-    tilt = math.radians(preset.tilt_range_deg[1]) if preset.kind == "tiles" else 0.0
-    shift = math.sqrt(2.0) * float(layout.half_size[:, 2].max()) * math.sin(tilt)
-    window = 2.0 * (sphere_radius + big_r + shift)
+    tilt = math.radians(preset.max_tilt_deg)
+    half_t = float(layout.half_size[:, 2].max())
+    rho = sphere_radius + big_r + math.sqrt(2.0) * half_t * math.sin(tilt)
+    if preset.layout == "grid":
+        cell = 2.0 * layout.half_size[0, :2]
+        per_sphere = math.prod(math.floor(2.0 * rho / c + 1e-9) + 1 for c in cell)
+        return min(_n_spheres() * per_sphere, _n_spheres() * n)
     total = 0
     for foot in (0, 1):
         c = layout.center[layout.foot == foot]
         if c.shape[0] == 0:
             continue
         d = np.linalg.norm(c[:, None] - c[None], axis=-1)
-        total += len(CONTACT_CORNERS) * int((d <= window + 1e-9).sum(axis=1).max())
-    return min(total, len(CONTACT_CORNERS) * layout.center.shape[0])
+        total += len(CONTACT_CORNERS) * int((d <= 2.0 * rho + 1e-9).sum(axis=1).max())
+    return min(total, len(CONTACT_CORNERS) * n)
+
+
+def contact_cap(
+    layout: TileLayout, preset: TerrainPreset, params: HumanoidParams, flat_slots: int
+) -> int:
+    """``max_contact_points``: how many of the deepest contacts per condim MJX keeps.
+
+    The cap bounds the constraint count (rows of the solver, its cost per step); MJX
+    keeps the deepest contacts, so it is exact while no more contacts penetrate at once.
+    ``flat_slots`` is `contact_slots` of the scene without tiles (8 floor-sphere slots,
+    23 with `HumanoidParams.body_contacts`), which the cap never cuts.
+
+    * Footstep layout: two per sole sphere (a floor and a tile contact each), 16, e.g.
+      every sphere on the floor and its tile, or 23 with body contacts, where the 8
+      spheres on floor and tile leave 7 for body geoms of a fall.
+    * Grid: three per sole sphere, 24 (of the 8 + 32 slots `max_tile_pairs` leaves): a
+      sphere on a raised tile touches that tile alone, one over an edge of two tiles of
+      nearly equal height or against a taller neighbour's side face two, and near a tile
+      that dips under the floor the floor too. Only level tiles (severity near 0) put
+      more under a sphere: the floor and up to four tiles at a corner. Both feet
+      pressed 1 mm into level tiles at random places touch 17.6 times on average, more
+      than 16 times in 42 % of the places and more than 24 in 2 %; at severity 0.05
+      more than 16 in 2 %, more than 24 never. All 40 slots would make the physics
+      step about 1.5x as costly as 24 (CPU, batch 32).
+    """
+    n_spheres = _n_spheres()
+    if preset.layout == "grid":
+        pairs = max_tile_pairs(layout, preset, params.contact_sphere_radius)
+        return max(flat_slots, min(3 * n_spheres, n_spheres + pairs))
+    return max(flat_slots, 2 * n_spheres)
 
 
 def add_tiles(
@@ -77,26 +129,22 @@ def add_tiles(
 ) -> list[str]:
     """Add the tiles as static boxes ``tile_{i}`` at the flat pose (top at z = 0).
 
-    Each tile collides only with the four sole spheres of its lane's foot, through
-    explicit pairs (condim 3, the floor's friction); contype = conaffinity = 0 keep it out
-    of the default pair filter. After compiling, call `allow_tile_motion` before posing
-    tiles through ``MjModel.geom_quat`` (`build_terrain_model` does). Returns the tile
-    geom names. Two MJX-only model numerics (MuJoCo C ignores both) bound the cost:
+    A footstep tile collides only with the four sole spheres of its lane's foot, a grid
+    tile (``layout.foot`` -1) with all eight, through explicit pairs (condim 3, the
+    floor's friction); contype = conaffinity = 0 keep it out of the default pair filter.
+    After compiling, call `allow_tile_motion` before posing tiles through
+    ``MjModel.geom_quat`` (`build_terrain_model` does). Returns the tile geom names. Two
+    MJX-only model numerics (MuJoCo C ignores both) bound the cost:
 
     * ``prune``: ``max_geom_pairs`` = `max_tile_pairs`, so MJX runs the sphere-box test on
-      the nearest 8 of the 4 x n_tiles pairs only; provably no touching pair is dropped.
-    * ``cap_contacts``: ``max_contact_points`` = the larger of the contact count of the
-      scene without tiles and two per sole sphere (a floor and a tile each), so MJX keeps
-      only that many deepest contacts. Exact while no more contacts penetrate at once:
-      16 for the humanoid (8 floor slots, and the tile pairs `prune` leaves), or 23 with
-      `HumanoidParams.body_contacts`, where the 8 spheres on floor and tile leave 7 for
-      body geoms of a fall.
+      the nearest few of the sphere-tile pairs only (8 of 24 for the packaged footstep
+      presets, 32 of 912 for their grids); provably no touching pair is dropped.
+    * ``cap_contacts``: ``max_contact_points`` = `contact_cap`, so MJX keeps only that
+      many deepest contacts (16 for the footstep presets, 24 for the grids).
     """
-    n_flat = 0
+    cap = 0
     if cap_contacts and layout.center.shape[0]:
-        n_spheres = len(SIDES) * len(CONTACT_CORNERS)
-        # a floor and a tile contact for every sole sphere
-        n_flat = max(contact_slots(spec.compile()), 2 * n_spheres)
+        cap = contact_cap(layout, preset, params, contact_slots(spec.compile()))
     names: list[str] = []
     friction = [
         max(params.floor_friction, params.foot_friction),
@@ -119,21 +167,22 @@ def add_tiles(
             rgba=[0.55, 0.45, 0.35, 1.0],
             group=0,
         )
-        side = SIDES[int(layout.foot[i])]
-        for corner in CONTACT_CORNERS:
-            spec.add_pair(
-                name=f"{name}_{side}_{corner}",
-                geomname1=f"{side}_{corner}",
-                geomname2=name,
-                condim=3,
-                friction=friction,
-            )
+        foot = int(layout.foot[i])
+        for side in SIDES if foot < 0 else (SIDES[foot],):
+            for corner in CONTACT_CORNERS:
+                spec.add_pair(
+                    name=f"{name}_{side}_{corner}",
+                    geomname1=f"{side}_{corner}",
+                    geomname2=name,
+                    condim=3,
+                    friction=friction,
+                )
         names.append(name)
     if prune and names:
         k = max_tile_pairs(layout, preset, params.contact_sphere_radius)
         spec.add_numeric(name="max_geom_pairs", data=[float(k)], size=1)
     if cap_contacts and names:
-        spec.add_numeric(name="max_contact_points", data=[float(n_flat)], size=1)
+        spec.add_numeric(name="max_contact_points", data=[float(cap)], size=1)
     return names
 
 
