@@ -4,7 +4,11 @@ folders (models/, terrains/, sweeps/) installed inside the package as
 
 from setuptools import find_packages, setup
 
-DATA = {"models": ["*.xml"], "terrains": ["*.toml", "*.md"], "sweeps": ["*.toml", "*.md"]}
+DATA = {
+    "models": ["*.xml"],
+    "terrains": ["*.toml", "*.md"],
+    "sweeps": ["*.toml", "*.md", "setups/*.toml"],
+}
 
 setup(
     packages=find_packages(include=["mjx_landing", "mjx_landing.*"])

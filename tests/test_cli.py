@@ -226,12 +226,13 @@ def test_table2_config_file_is_taken_as_written(tmp_path, capsys):
     out = str(tmp_path / "out")
     assert cli.main(["table2", "--config", str(cfg), "--dry-run", "--out", out]) == 0
     text = capsys.readouterr().out
-    assert f"seed 7 ({cfg}), terrains 3 ({cfg})" in text
+    assert f"seed 7 ({cfg}); terrains 3 ({cfg}); steps 10 (default)" in text
+    assert f"variants FF, HS ({cfg})" in text and "gains proposed (default)" in text
     assert "1 experiment(s) (exp1) x 3 terrain(s) x 2 rollout(s)" in text
     assert cli.main(["table2", "--config", str(cfg), "--seed", "2", "--terrains", "5",
                      "--dry-run", "--out", out]) == 0  # fmt: skip
     text = capsys.readouterr().out
-    assert "seed 2 (--seed), terrains 5 (--terrains)" in text and "x 5 terrain(s)" in text
+    assert "seed 2 (--seed); terrains 5 (--terrains)" in text and "x 5 terrain(s)" in text
 
 
 def test_dry_run_checks_terrain_presets(tmp_path, capsys):
@@ -261,3 +262,66 @@ def test_compile_cache_only_in_a_private_folder(tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
     common.enable_compile_cache()
     assert "compile cache off" in capsys.readouterr().err
+
+
+def test_a_setup_is_the_base_of_the_sweep_and_options_override_it(tmp_path, capsys):
+    """A setup's [controller] values reach the spec; the sweep file's own values win over
+    the setup's, and --controller over both; the plan names the setup's origin."""
+    from mjx_landing.campaign import spec
+
+    setup = tmp_path / "stiff.toml"
+    setup.write_text('name = "stiff"\n[controller]\nswing_bandwidth = 2.0\ncom_kp = 70.0\n')
+    s = spec.load_sweep("table2", overrides={"setup": str(setup)})
+    assert dict(s.controller) == {"swing_bandwidth": 2.0, "com_kp": 70.0}
+    assert s.wbc_config().swing_bandwidth == 2.0
+    cfg = tmp_path / "own.toml"
+    cfg.write_text(
+        f'name = "own"\nseed = 3\nterrains = 2\nvariants = ["FF"]\nsetup = "{setup}"\n'
+        'experiments = [{name = "exp2"}]\n[controller]\ncom_kp = 80.0\n'
+    )
+    s = spec.load_sweep(cfg)
+    assert dict(s.controller) == {"swing_bandwidth": 2.0, "com_kp": 80.0}
+    s2 = spec.load_sweep(cfg, overrides={"controller": {"com_kp": 90.0}})
+    assert dict(s2.controller) == {"swing_bandwidth": 2.0, "com_kp": 90.0}
+    assert s.fingerprint != spec.load_sweep(cfg, overrides={"setup": "default"}).fingerprint
+    out = str(tmp_path / "out")
+    assert cli.main(["sweep", str(cfg), "--setup", "default", "--dry-run", "--out", out]) == 0
+    text = capsys.readouterr().out
+    assert "setup default (--setup)" in text and "controller com_kp=80.0 (" in text
+    bad = tmp_path / "bad_setup.toml"
+    bad.write_text("[controller]\nswing_bandwidth = 0\n")
+    code, err = _run(["table2", "--setup", str(bad), "--dry-run", "--out", out], capsys)
+    assert code == 2 and "swing_bandwidth" in err
+    code, err = _run(["table2", "--setup", "nosuch", "--dry-run", "--out", out], capsys)
+    assert code == 2 and "Setup 'nosuch' not found" in err and "default" in err
+
+
+def test_layout_flag_picks_the_grid_twin_of_each_terrain(tmp_path, capsys):
+    out = str(tmp_path / "out")
+    assert cli.main(["table2", "--terrains", "2", "--layout", "grid", "--dry-run",
+                     "--out", out]) == 0  # fmt: skip
+    text = capsys.readouterr().out
+    assert "experiments exp1=exp1_grid, exp2=exp2_grid (--layout)" in text
+    (tmp_path / "x.toml").write_text('kind = "flat"\n')
+    cfg = tmp_path / "path.toml"
+    cfg.write_text(
+        'name = "p"\nseed = 0\nterrains = 2\nvariants = ["FF"]\n'
+        f'experiments = [{{name = "e", terrain = "{tmp_path / "x.toml"}"}}]\n'
+    )
+    code, err = _run(["sweep", str(cfg), "--layout", "grid", "--dry-run", "--out", out], capsys)
+    assert code == 2 and "--layout needs shipped terrain names" in err
+
+
+def test_swing_bandwidths_are_a_per_rollout_axis_of_the_jobs():
+    from mjx_landing.campaign import jobs, spec
+    from mjx_landing.sim import runner
+
+    s = spec.load_sweep(
+        "table2", overrides={"terrains": 2, "variants": ["FF"], "swing_bandwidths": [1.0, 2.0]}
+    )
+    df = jobs.expand(s)
+    assert sorted(df["swing_bandwidth"].unique()) == [1.0, 2.0] and len(df) == 2 * 2 * 2
+    vp = runner.variant_batch(df)
+    assert list(vp.swing_bandwidth) == list(df["swing_bandwidth"])
+    with pytest.raises(Exception, match="swing_bandwidths"):
+        spec.load_sweep("table2", overrides={"swing_bandwidths": [0.0]})

@@ -98,3 +98,45 @@ def test_out_under_a_file_is_one_sentence(tmp_path):
     f.write_text("x")
     with pytest.raises(InvalidConfig, match="cannot write into the output folder"):
         campaign.run_sweep(_spec(), f / "out", fake_metrics, progress=False)
+
+
+def test_a_full_disk_is_one_sentence_that_says_the_sweep_resumes(tmp_path, capsys):
+    """ENOSPC while a chunk's shard is written: the stop says the chunks are kept and how
+    to resume, and the command line turns the error into one sentence."""
+    import errno
+
+    from mjx_landing.campaign import store
+    from mjx_landing.cli import common
+
+    calls = {"n": 0}
+    real = store.atomic_write
+
+    def full_after_one(path, *a, **k):
+        if str(path).endswith(".parquet"):
+            calls["n"] += 1
+            if calls["n"] > 1:
+                raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return real(path, *a, **k)
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(store, "atomic_write", full_after_one)
+    try:
+        with pytest.raises(OSError) as info:
+            campaign.run_sweep(_spec(), tmp_path / "full", fake_metrics, progress=False)
+    finally:
+        mp.undo()
+    err = capsys.readouterr().err
+    assert "1 chunk(s) are saved" in err and "run the same command again to resume" in err
+    msg = common.os_error_sentence(info.value)
+    assert "No space left on device" in msg and "resumes" in msg and msg.count(". ") == 0
+
+
+def test_an_error_that_a_rerun_meets_again_gives_no_resume_advice(tmp_path, capsys):
+    def broken(jobs):
+        raise ValueError("a defect of the chunk runner")
+
+    with pytest.raises(ValueError):
+        campaign.run_sweep(_spec(), tmp_path / "bug", broken, progress=False)
+    err = capsys.readouterr().err
+    assert "stopped (ValueError) at chunk 1/2: 0 chunk(s) are saved" in err
+    assert "resume" not in err

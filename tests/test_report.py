@@ -133,3 +133,26 @@ def test_rebuilding_a_finished_folder_gives_the_same_files(tmp_path):
     assert md.startswith("# Table II: a stored title")
     assert "- device: gpu:H100" in md and "wall time [s]: 421.2" in md
     assert "`tilt`: the trunk tilts more than 30 deg" in md and "engine version: 4" in md
+
+
+def test_table2_shows_the_s50_of_a_margin_run_beside_the_cells(tmp_path):
+    """A margin run's s50 per variant (margin.csv) becomes a column of Table II, matched
+    by variant (and gain set where the margin ran several), censoring shown as a bound."""
+    from mjx_landing.analysis import margin
+
+    rng = pd.Series(range(60))
+    frames = []
+    for v, s50 in (("FF", 0.6), ("HS", 0.9), ("FF+HAC", 1.4), ("HS+HAC", 9.0)):
+        for s in (0.0, 0.5, 1.0, 1.5, 2.0):
+            ok = (rng % 20) / 20 < (s50 - s + 0.5)
+            frames.append(pd.DataFrame({"variant": v, "trial": rng, "severity": s, "success": ok}))
+    mdir = tmp_path / "margin"
+    margin.write_margin(mdir, pd.concat(frames, ignore_index=True), {"seed": 3}, n_boot=200)
+    per = pd.read_csv(mdir / "margin.csv").set_index("variant")
+    paths = report.write_table2(make_fake_results(10, seed=2), tmp_path / "t2", margin=mdir)
+    md = paths.md.read_text()
+    assert "s50 (margin)" in md
+    row = next(ln for ln in md.splitlines() if ln.startswith("| FF+HAC"))
+    assert f"{per.loc['FF+HAC', 's50']:.2f} [" in row
+    hs_hac = next(ln for ln in md.splitlines() if ln.startswith("| HS+HAC"))
+    assert ">= 2.00" in hs_hac  # never below 50 %: censored at the highest level

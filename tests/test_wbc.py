@@ -160,8 +160,42 @@ def test_joint_limits_as_bounds_and_optional_torque_rows(setup):
         ({"qp_correctors": 1.5}, "qp_correctors"),
         ({"qp_split": "yes"}, "qp_split must be True or False"),
         ({"w_com": float("nan")}, "w_com"),
+        ({"swing_bandwidth": 0.0}, "swing_bandwidth must be a factor within"),
+        ({"swing_bandwidth": 11.0}, "swing_bandwidth must be a factor within"),
     ],
 )
 def test_bad_config_says_what_to_fix(kw, words):
     with pytest.raises(InvalidConfig, match=words):
         wbc.WBCConfig(**kw)
+
+
+def test_swing_bandwidth_scales_the_swing_foot_gains_of_eq_4(setup):
+    """K_p b^2 and K_v b, whether b is the controller's (static) or the rollout's
+    (`VariantParams.swing_bandwidth`): the same QP as the gains written out, exactly; and
+    b = 1 is the controller as built."""
+    jax.config.update("jax_enable_x64", True)
+    try:
+        rs, row = _states(setup, n=3, seed=4)[1]  # a perturbed state in a swing
+        base = wbc.WBCConfig()
+        written = wbc.WBCConfig(foot_kp=2400.0, foot_kd=100.0, foot_kp_rot=1600.0,
+                                foot_kd_rot=80.0)  # fmt: skip
+        static = _qp(setup, rs, row, wbc.WBCConfig(swing_bandwidth=2.0))
+        w = setup.walker(m=None)
+        rs_j = jax.tree_util.tree_map(jnp.asarray, rs)
+        vp = setup.variant._replace(swing_bandwidth=np.float64(2.0))
+        refs, _ = ctl.walk_refs(w.sp, row, rs_j, ctl.initial_ctrl_state(rs_j), vp)
+        per_rollout = wbc.build_qp(base, setup.idx, rs_j, refs)
+        ref = _qp(setup, rs, row, written)
+        one = _qp(setup, rs, row, base)
+        for a, b, c in zip(jax.tree_util.tree_leaves(static), jax.tree_util.tree_leaves(ref),
+                           jax.tree_util.tree_leaves(per_rollout), strict=True):  # fmt: skip
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+            np.testing.assert_array_equal(np.asarray(c), np.asarray(b))
+        differs = [
+            not np.array_equal(np.asarray(a), np.asarray(b))
+            for a, b in zip(jax.tree_util.tree_leaves(one), jax.tree_util.tree_leaves(ref),
+                            strict=True)
+        ]  # fmt: skip
+        assert any(differs)  # the swing foot's task is active in this state
+    finally:
+        jax.config.update("jax_enable_x64", False)

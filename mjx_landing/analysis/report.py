@@ -301,6 +301,7 @@ def write_table2(
     meta: Mapping[str, object] | None = None,
     bins: int | Sequence[float] = 5,
     settings: Mapping[str, object] | None = None,
+    margin: str | Path | None = None,
 ) -> ReportPaths:
     """Write ``table2.csv``, ``table2.md``, ``success_vs_severity.png`` and ``report.html``
     into ``out_dir``.
@@ -315,7 +316,8 @@ def write_table2(
     ``packages`` (name -> version) and any other key: value. The gain sets and their
     values come from the results themselves. A ``max_trunk_tilt_deg`` column adds
     ``tilt_vs_severity.png`` (the criterion line from ``success_criteria_tilt_deg`` in
-    ``settings``, if given). Returns the paths.
+    ``settings``, if given). ``margin``: a margin run's folder (``margin.csv`` of
+    `analysis.margin`): its s50 per variant stands beside the cells. Returns the paths.
     """
     stats.require_columns(
         df, ["experiment", "variant", "gains", "success", "terrain_id"], "write_table2"
@@ -335,6 +337,9 @@ def write_table2(
     files.write_text(paths.csv, cells.to_csv(index=False))
 
     wide = stats.table2(df, method=method, alpha=alpha)
+    margin_note = []
+    if margin is not None:
+        wide, margin_note = _with_s50(wide, Path(margin))
     comp = stats.comparisons(df)
     conf = f"{100 * (1 - alpha):g} %"
     ci_name = severity.ci_name(method, long=True)
@@ -353,6 +358,7 @@ def write_table2(
         "",
         markdown_table(wide, index=True),
         "",
+        *margin_note,
         "## Paired comparisons (exact McNemar, paired by terrain_id)",
         "",
         "`only a succeeds` / `only b succeeds` count the discordant terrains; p is two-sided; "
@@ -389,6 +395,38 @@ def write_table2(
     return paths
 
 
+def _with_s50(wide: pd.DataFrame, folder: Path) -> tuple[pd.DataFrame, list[str]]:
+    """Table II with a column of each row's s50 from a margin run (``margin.csv``)."""
+    path = folder / "margin.csv" if folder.is_dir() else folder
+    try:
+        m = pd.read_csv(path)
+    except (OSError, ValueError) as e:
+        raise FileNotFoundError(
+            f"cannot read the margin table {path} ({e}); give the folder of a finished "
+            "`mjx-landing margin` run."
+        ) from None
+    by = {str(v): r for v, r in zip(m["variant"], m.itertuples(index=False), strict=True)}
+    cells = []
+    for label in wide.index:
+        base, _, rest = str(label).partition(" (")
+        r = by.get(f"{base}[{rest.rstrip(')')}]") if rest else None
+        r = r or by.get(base)
+        if r is None:
+            cells.append("—")
+            continue
+        bound = {"above": ">= ", "below": "<= "}.get(str(getattr(r, "censored", "")), "")
+        cells.append(f"{bound}{r.s50:.2f} [{r.lo:.2f}, {r.hi:.2f}]")
+    wide = wide.copy()
+    wide["s50 (margin)"] = cells
+    note = [
+        f"s50 (margin): the terrain severity at which the variant succeeds half the time, "
+        f"with its 95 % bootstrap interval over terrains, from `{path}` (1 = the preset's "
+        "ranges; its own terrains and seed).",
+        "",
+    ]
+    return wide, note
+
+
 def rebuild_report(
     out_dir: str | Path,
     *,
@@ -415,8 +453,10 @@ def rebuild_report(
     run_path = target / "run.json"
     run = json.loads(run_path.read_text(encoding="utf-8")) if run_path.is_file() else {}
     rep = run.get("report") if isinstance(run, dict) else None
+    margin = None
     if isinstance(rep, dict):
         stored_title, meta, settings = rep.get("title"), rep.get("meta"), rep.get("settings")
+        margin = rep.get("margin")
     elif (target / "meta.json").is_file():
         loaded = json.loads((target / "meta.json").read_text(encoding="utf-8"))
         meta = loaded if isinstance(loaded, dict) else {"meta": loaded}
@@ -425,5 +465,5 @@ def rebuild_report(
         title = str(stored_title) if stored_title else DEFAULT_TITLE
     return write_table2(
         df, target, method=method, alpha=alpha, title=title, meta=meta, bins=bins,
-        settings=settings,
+        settings=settings, margin=margin,
     )  # fmt: skip

@@ -120,15 +120,29 @@ def _progress_bar(spec: SweepSpec, lay: store.Layout, mine, done, pid: int, n_pr
     )
 
 
+def _resumable(e: BaseException) -> bool:
+    """Whether running the same command again can finish the sweep: after an interrupt, a
+    file-system error (once space is freed), running out of device memory (with a smaller
+    chunk) or a device runtime failure; not after an input or code error, which a rerun
+    meets again."""
+    if isinstance(e, KeyboardInterrupt | OSError) or is_out_of_memory(e):
+        return True
+    return type(e).__name__ in ("XlaRuntimeError", "JaxRuntimeError")
+
+
 def _report_stop(e: BaseException, at: int, lay: store.Layout, saved: int, out: Path,
                  pid: int, n_proc: int, command: str | None) -> None:  # fmt: skip
-    """What a stopped run prints: where it stopped, that the shards are kept and how to
-    resume (with a smaller chunk where the chunk did not fit in device memory)."""
+    """What a stopped run prints: where it stopped, that the shards are kept and, where it
+    helps, how to resume (with a smaller chunk where the chunk did not fit in device
+    memory)."""
     kind = "interrupted" if isinstance(e, KeyboardInterrupt) else f"stopped ({type(e).__name__})"
     whose = "" if n_proc == 1 else f" of worker {pid}/{n_proc}"
+    where = f"{kind} at chunk {at + 1}/{len(lay.bounds)}: {saved} chunk(s){whose} are saved in "
+    if not _resumable(e):
+        print(f"{where}{out / 'shards'}.", file=sys.stderr)
+        return
     print(
-        f"{kind} at chunk {at + 1}/{len(lay.bounds)}: {saved} chunk(s){whose} are saved "
-        f"in {out / 'shards'}; run the same command again to resume: "
+        f"{where}{out / 'shards'}; run the same command again to resume: "
         f"{command or _command_line()}",
         file=sys.stderr,
     )

@@ -50,6 +50,7 @@ JOB_COLUMNS: tuple[str, ...] = (
     "gains",
     *GAIN_COLUMNS,
     "heel_angle_deg",
+    "swing_bandwidth",
     "trial",
     "seed",
     "steps",
@@ -112,6 +113,7 @@ def expand(spec: SweepSpec, chunk_size: int | None = None) -> pd.DataFrame:
                     for key, col in zip(GAIN_KEYS, GAIN_COLUMNS, strict=True):
                         cols[col].append(flat[key])
                     cols["heel_angle_deg"].append(cfg["heel_angle_deg"])
+                    cols["swing_bandwidth"].append(cfg["swing_bandwidth"])
                     cols["trial"].append(t)
                     cols["seed"].append(spec.seed)
                     cols["steps"].append(spec.steps)
@@ -123,7 +125,7 @@ def expand(spec: SweepSpec, chunk_size: int | None = None) -> pd.DataFrame:
     for k in ("chunk", "trial", "seed", "steps"):
         df[k] = df[k].astype(np.int64)
     df["hac"] = df["hac"].astype(bool)
-    for k in ("heel_angle_deg", *GAIN_COLUMNS):
+    for k in ("heel_angle_deg", "swing_bandwidth", *GAIN_COLUMNS):
         df[k] = df[k].astype(np.float64)
     return df[list(JOB_COLUMNS)]
 

@@ -43,7 +43,7 @@ def parse_controller(raw: Any, src: str) -> tuple[tuple[str, Any], ...]:
         return ()
     import dataclasses
 
-    from mjx_landing.control import wbc  # imports JAX, only for sweeps that set the controller
+    from mjx_landing.control import config as wbc  # WBCConfig, without JAX
 
     names = [f.name for f in dataclasses.fields(wbc.WBCConfig)]
     listed = "the fields of wbc.WBCConfig: " + ", ".join(names)
@@ -58,7 +58,7 @@ def parse_controller(raw: Any, src: str) -> tuple[tuple[str, Any], ...]:
 
 def controller_config(fields: Mapping[str, Any], source: str = "<cli>"):
     """`wbc.WBCConfig` with ``fields`` (a ``[controller]`` table), checked as in a sweep."""
-    from mjx_landing.control import wbc
+    from mjx_landing.control import config as wbc
 
     return wbc.WBCConfig(**dict(parse_controller(dict(fields), source)))
 

@@ -23,6 +23,11 @@ field               meaning
                     ``{name, m = [..], b = [..], k = [..]}``; +HAC variants only (default
                     ``["proposed"]``)
 ``heel_angles_deg`` heel-strike angles within 0..18 deg; HS variants only (default ``[5.0]``)
+``swing_bandwidths`` factors b of the swing-foot task's gains of eq. (4) (K_p b^2, K_v b), each
+                    a rollout of every variant (default ``[1.0]``), on top of the
+                    controller's own ``swing_bandwidth``; one compiled program for all
+``setup``           str, optional: a named setup (`campaign.setups`, ``sweeps/setups/``) whose
+                    ``[controller]`` and ``[physics]`` values are the base of the tables below
 ``controller``      table of `wbc.WBCConfig` fields, optional (`campaign.settings`)
 ``physics``         table of MJX constraint-solver caps, optional (`campaign.settings`)
 =================== ========================================================================
@@ -41,7 +46,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mjx_landing.campaign import settings
+from mjx_landing.campaign import settings, setups
 from mjx_landing.config import paths
 from mjx_landing.config.files import read_toml
 from mjx_landing.config.gains import GAIN_SETS, GainSet
@@ -53,7 +58,9 @@ __all__ = [
     "ENGINE_VERSION",
     "Experiment",
     "SweepSpec",
+    "field_origins",
     "load_sweep",
+    "plan_values",
     "resolve_sweep_path",
     "terrain_path",
 ]
@@ -65,7 +72,8 @@ __all__ = [
 #: 3: the QP's factorizations by the Pallas kernel on a GPU (WBCConfig.qp_factor "auto";
 #: a CPU computes as in 2). 4: the job table's (and so the shards') gains are nine float
 #: columns and it has no terrain-overrides column, so shards of 3 do not fit.
-ENGINE_VERSION = 4
+#: 5: the job table (and so the shards) has the column swing_bandwidth.
+ENGINE_VERSION = 5
 
 _FIELDS = (
     "name",
@@ -79,6 +87,8 @@ _FIELDS = (
     "variants",
     "gains",
     "heel_angles_deg",
+    "swing_bandwidths",
+    "setup",
     "controller",
     "physics",
 )
@@ -114,11 +124,15 @@ class SweepSpec:
     variants: tuple[str, ...]
     gains: tuple[GainSet, ...]
     heel_angles_deg: tuple[float, ...] = (5.0,)
+    swing_bandwidths: tuple[float, ...] = (1.0,)
+    """Per-rollout factors of the swing-foot task's gains (`controller.VariantParams`)."""
     steps: int = 10
     chunk_size: int = 64
     description: str = ""
     source: str = field(default="<dict>", compare=False)
     mix_experiments: bool = False
+    setup: str = "default"
+    """The named setup under the controller and physics tables (`campaign.setups`)."""
     controller: tuple[tuple[str, Any], ...] = ()
     """`wbc.WBCConfig` fields that differ from its defaults, as sorted (name, value)
     pairs (the TOML table ``[controller]``), e.g. the QP's iteration count."""
@@ -147,8 +161,12 @@ class SweepSpec:
             gains=[g.to_spec() for g in self.gains],
             heel_angles_deg=list(self.heel_angles_deg),
         )
+        if self.swing_bandwidths != (1.0,):  # absent at the default, likewise
+            d["swing_bandwidths"] = list(self.swing_bandwidths)
         if self.mix_experiments:  # absent when false, as in sweeps written before it
             d["mix_experiments"] = True
+        if self.setup != "default":
+            d["setup"] = self.setup
         if self.controller:  # absent when empty: older sweeps keep their fingerprint
             d["controller"] = dict(self.controller)
         if self.physics:  # absent when empty, likewise
@@ -194,17 +212,19 @@ class SweepSpec:
         return hashlib.sha256(canon.encode("utf-8")).hexdigest()[:16]
 
     def configs(self) -> list[dict[str, Any]]:
-        """The rollouts of one trial: variant, style, hac, gains (GainSet or None), angle."""
+        """The rollouts of one trial: variant, style, hac, gains (GainSet or None), angle,
+        swing-foot bandwidth factor."""
         out = []
         for name in self.variants:
             v = parse_variant(name)
             angles = self.heel_angles_deg if v.style == "HS" else (0.0,)
             for g in self.gains if v.hac else (None,):
                 for a in angles:
-                    out.append(
-                        {"variant": name, "style": v.style, "hac": v.hac, "gains": g,
-                         "heel_angle_deg": a}
-                    )  # fmt: skip
+                    for b in self.swing_bandwidths:
+                        out.append(
+                            {"variant": name, "style": v.style, "hac": v.hac, "gains": g,
+                             "heel_angle_deg": a, "swing_bandwidth": b}
+                        )  # fmt: skip
         return out
 
     @property
@@ -220,8 +240,9 @@ def resolve_sweep_path(name_or_path: str | Path) -> Path:
 def load_sweep(path: str | Path, overrides: Mapping[str, Any] | None = None) -> SweepSpec:
     """Read and validate a sweep TOML file (a path, or a name in ``sweeps/``).
 
-    ``overrides``: top-level fields replacing the file's (e.g. from command-line flags).
-    Raises :class:`InvalidConfig` naming the file and the field to fix.
+    ``overrides``: top-level fields replacing the file's (e.g. from command-line flags);
+    a ``controller`` or ``physics`` override is merged into the file's table. Raises
+    :class:`InvalidConfig` naming the file and the field to fix.
     """
     p = resolve_sweep_path(path)
     if not p.is_file():
@@ -235,9 +256,51 @@ def load_sweep(path: str | Path, overrides: Mapping[str, Any] | None = None) -> 
     data.setdefault("name", p.stem)
     source = str(p)
     if overrides:
+        overrides = dict(overrides)
+        for key in ("controller", "physics"):
+            own = data.get(key, {})
+            if key in overrides and isinstance(own, Mapping):
+                overrides[key] = {**own, **overrides[key]}
         data.update(overrides)
         source = f"{p} (with overrides of {', '.join(sorted(overrides))})"
     return _parse(data, source)
+
+
+#: What a plan line shows (`plan_values`, `field_origins`), in order.
+PLAN_FIELDS = (
+    "seed", "terrains", "steps", "experiments", "variants", "gains", "heel_angles_deg",
+    "swing_bandwidths", "chunk_size", "setup", "controller", "physics",
+)  # fmt: skip
+
+
+def plan_values(s: SweepSpec) -> dict[str, str]:
+    """Each of `PLAN_FIELDS` of a spec as a short text."""
+    pairs = lambda t: ", ".join(f"{k}={v}" for k, v in t) or "defaults"  # noqa: E731
+    return {
+        "seed": str(s.seed),
+        "terrains": str(s.terrains),
+        "steps": str(s.steps),
+        "experiments": ", ".join(f"{e.name}={e.terrain}" for e in s.experiments),
+        "variants": ", ".join(s.variants),
+        "gains": ", ".join(g.name for g in s.gains),
+        "heel_angles_deg": ", ".join(f"{a:g}" for a in s.heel_angles_deg),
+        "swing_bandwidths": ", ".join(f"{b:g}" for b in s.swing_bandwidths),
+        "chunk_size": str(s.chunk_size),
+        "setup": s.setup,
+        "controller": pairs(s.controller),
+        "physics": pairs(s.physics),
+    }
+
+
+def field_origins(path: str | Path, flags: Mapping[str, str]) -> dict[str, str]:
+    """Where each of `PLAN_FIELDS` comes from: the option in ``flags`` that set it, else
+    the sweep file when the file has it, else "default"."""
+    p = resolve_sweep_path(path)
+    try:
+        raw = read_toml(p, "Sweep file")
+    except InvalidConfig:
+        raw = {}
+    return {f: flags.get(f) or (str(p) if f in raw else "default") for f in PLAN_FIELDS}
 
 
 # --------------------------------------------------------------------------- validation
@@ -419,6 +482,23 @@ def _parse_angles(raw: list, src: str) -> tuple[float, ...]:
     return angles
 
 
+from mjx_landing.control.config import MAX_SWING_BANDWIDTH  # noqa: E402  (no JAX)
+
+
+def _parse_bandwidths(raw: list, src: str) -> tuple[float, ...]:
+    for b in raw:
+        if not is_number(b) or not 0.0 < b <= MAX_SWING_BANDWIDTH:
+            raise _fail(
+                src,
+                f"field 'swing_bandwidths' must hold factors within (0, "
+                f"{MAX_SWING_BANDWIDTH:g}], got {b!r}.",
+            )
+    out = tuple(float(b) for b in raw)
+    if len(set(out)) != len(out):
+        raise _fail(src, "field 'swing_bandwidths' lists a factor twice; list each once.")
+    return out
+
+
 def _parse(d: Mapping[str, Any], src: str) -> SweepSpec:
     if not isinstance(d, Mapping):
         raise InvalidConfig(f"{src}: a sweep definition must be a table of fields, got {d!r}.")
@@ -464,6 +544,13 @@ def _parse(d: Mapping[str, Any], src: str) -> SweepSpec:
     angles = _parse_angles(
         _list_field(d, "heel_angles_deg", src, [5.0], "heel-strike angles in deg"), src
     )
+    bandwidths = _parse_bandwidths(
+        _list_field(d, "swing_bandwidths", src, [1.0], "swing-foot bandwidth factors"), src
+    )
+    setup_ref = d.get("setup", setups.DEFAULT_SETUP)
+    if not isinstance(setup_ref, str):
+        raise _fail(src, f"field 'setup' must be a setup name or path, got {setup_ref!r}.")
+    d = setups.load_setup(setup_ref).under(d)
     controller = settings.parse_controller(d.get("controller", {}), src)
     physics = settings.parse_physics(d.get("physics", {}), src)
     return SweepSpec(
@@ -474,11 +561,13 @@ def _parse(d: Mapping[str, Any], src: str) -> SweepSpec:
         variants=variants,
         gains=gains,
         heel_angles_deg=angles,
+        swing_bandwidths=bandwidths,
         steps=steps,
         chunk_size=chunk,
         description=description,
         source=src,
         mix_experiments=mix,
+        setup=setup_ref,
         controller=controller,
         physics=physics,
     )

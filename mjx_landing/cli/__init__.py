@@ -11,7 +11,19 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from mjx_landing.cli import bench, common, doe, figures, info, replay, sweep, tune, walk
+from mjx_landing.cli import (
+    bench,
+    calibrate,
+    common,
+    doe,
+    figures,
+    info,
+    margin,
+    replay,
+    sweep,
+    tune,
+    walk,
+)
 
 __all__ = ["build_parser", "main"]
 
@@ -31,6 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
     info.add_parser(sub)
     walk.add_parser(sub)
     sweep.add_parser(sub)  # table2, sweep
+    margin.add_parser(sub)
+    calibrate.add_parser(sub)
     figures.add_parser(sub)
     bench.add_parser(sub)
     sweep.add_report_parser(sub)
@@ -55,6 +69,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except MjxLandingError as e:
         return common.fail(str(e))
+    except OSError as e:  # a full disk, a folder gone read-only: after the run started
+        return common.fail(common.os_error_sentence(e))
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

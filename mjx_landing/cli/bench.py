@@ -45,6 +45,11 @@ def add_parser(subparsers) -> None:
         help="also time the loop without its progress callback (compiles it once more)",
     )  # fmt: skip
     p.add_argument(
+        "--terrain-cost", action="store_true",
+        help="time physics only on flat ground, exp2 and exp2_grid at the first --batch "
+        "instead (what the tiles cost)",
+    )  # fmt: skip
+    p.add_argument(
         "--controller", default=None, metavar="K=V,...",
         help="wbc.WBCConfig fields, as table2's (default: WBCConfig's)",
     )  # fmt: skip
@@ -79,6 +84,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
         )
     batches = list(args.batch or (QUICK_BATCHES if args.quick else BATCHES))
     ticks = args.ticks or (QUICK_TICKS if args.quick else TICKS)
+    if args.terrain_cost:
+        rows = bench.terrain_cost(batches[0], ticks * 2, params=params)
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(rows, f, indent=2)
+        print(f"device: {common.device_kind()}; {ticks * 2} physics steps, zero torque")
+        print(bench.terrain_cost_markdown(rows))
+        return 0
 
     def save(rows):
         if args.json:

@@ -34,6 +34,75 @@ def fail(message: str) -> int:
     return 2
 
 
+def add_setup_flags(p) -> None:
+    """``--setup`` and ``--layout``, shared by the commands that run sweeps."""
+    p.add_argument(
+        "--setup", default=None,
+        help="named setup of what the paper leaves open (sweeps/setups/: default = a "
+        "compliant swing foot, paper = the calibrated swing-foot bandwidth) or a setup "
+        "FILE.toml (default: the sweep file's, else default)",
+    )  # fmt: skip
+    p.add_argument(
+        "--layout", choices=("footstep", "grid"), default=None,
+        help="tile layout: footstep = one tile under each planned landing, grid = a field "
+        "of small tiles across the path (each experiment's terrain NAME becomes "
+        "NAME_grid); default: the sweep file's terrains",
+    )  # fmt: skip
+
+
+def setup_overrides(args, config, overrides: dict, flags: dict) -> None:
+    """Fold --setup and --layout into a sweep's ``overrides`` (and ``flags``, the plan's
+    origins); `InvalidConfig` for a layout a terrain has no preset of."""
+    from mjx_landing.campaign import spec as spec_lib
+    from mjx_landing.config import paths
+    from mjx_landing.errors import InvalidConfig
+
+    if getattr(args, "setup", None) is not None:
+        overrides["setup"], flags["setup"] = args.setup, "--setup"
+    layout = getattr(args, "layout", None)
+    if layout is None:
+        return
+    raw = overrides.get("experiments")
+    if raw is None:
+        raw = [e.to_dict() for e in spec_lib.load_sweep(config).experiments]
+    exps = []
+    for e in raw:
+        base = str(e.get("terrain", e["name"]))
+        if paths.is_path_ref(base):
+            raise InvalidConfig(
+                f"--layout needs shipped terrain names, but experiment {e['name']!r} reads "
+                f"{base}; set layout in that preset file instead."
+            )
+        stem = base.removesuffix("_grid")
+        name = stem if layout == "footstep" else f"{stem}_grid"
+        if not paths.preset_file(name).is_file():
+            raise InvalidConfig(
+                f"--layout {layout}: there is no terrain preset {name!r} for experiment "
+                f"{e['name']!r}; add terrains/{name}.toml or leave --layout out."
+            )
+        exps.append({**e, "terrain": name})
+    overrides["experiments"], flags["experiments"] = exps, "--layout"
+
+
+def os_error_sentence(e: OSError) -> str:
+    """One sentence for a file-system error met while a command ran: what failed, and
+    what to do (a sweep keeps its finished chunks, so after a full disk it resumes)."""
+    import errno
+
+    where = f" {e.filename}" if e.filename else ""
+    what = e.strerror or type(e).__name__
+    if e.errno == errno.ENOSPC or e.errno == errno.EDQUOT:
+        hint = (
+            "free some space (or give --out on another disk), then run the same command "
+            "again: a sweep resumes from its saved chunks"
+        )
+    elif e.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
+        hint = "make the folder writable or give another --out"
+    else:
+        hint = "check the path and the disk, then run the command again"
+    return f"could not read or write{where} ({what}); {hint}."
+
+
 def device_kind() -> str:
     """``platform:device kind`` of JAX's first device (imports JAX)."""
     import jax

@@ -4,12 +4,25 @@ the MJX batch runner, and rebuild a sweep's report from its results."""
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 from pathlib import Path
 
 from mjx_landing.cli import common
 
-__all__ = ["add_parser", "add_report_parser", "chunking", "cmd_report", "cmd_sweep", "cmd_table2"]
+__all__ = [
+    "add_parser",
+    "add_report_parser",
+    "check_presets",
+    "chunking",
+    "cmd_report",
+    "cmd_sweep",
+    "cmd_table2",
+    "plan_line",
+    "run_flags",
+    "run_sweep_command",
+    "write_table2_report",
+]
 
 
 def add_parser(subparsers) -> None:
@@ -45,19 +58,23 @@ def add_parser(subparsers) -> None:
         "qp_iterations=5,qp_split=false; recorded with the sweep (default: WBCConfig's)",
     )
     p.add_argument(
+        "--margin", default=None, metavar="DIR",
+        help="a finished `margin` run: its s50 per variant stands beside the cells",
+    )  # fmt: skip
+    p.add_argument(
         "--physics",
         default=None,
         metavar="K=V,...",
         help="MJX constraint-solver caps (model.HumanoidParams solver_iterations, "
         "ls_iterations), default 4 and 4, e.g. solver_iterations=8,ls_iterations=8; recorded",
     )
-    _run_flags(p)
+    run_flags(p)
     common.add_cluster_flags(p)
     p.set_defaults(func=cmd_table2)
 
     p = subparsers.add_parser("sweep", help="run a sweep defined in a TOML file (see sweeps/)")
     p.add_argument("file", help="sweeps/FILE.toml or a sweep name")
-    _run_flags(p)
+    run_flags(p)
     common.add_cluster_flags(p)
     p.set_defaults(func=cmd_sweep)
 
@@ -76,7 +93,9 @@ def add_report_parser(subparsers) -> None:
     p.set_defaults(func=cmd_report)
 
 
-def _run_flags(p: argparse.ArgumentParser) -> None:
+def run_flags(p: argparse.ArgumentParser) -> None:
+    """--setup, --layout, --out, --no-progress, --dry-run and --estimate."""
+    common.add_setup_flags(p)
     p.add_argument("--out", required=True, help="output directory (resumable)")
     p.add_argument(
         "--no-progress", action="store_true",
@@ -127,6 +146,15 @@ def chunking(spec, out: Path, chunk_size: int | None, on_gpu: bool, n_local: int
     return spec
 
 
+def plan_line(s, origins: dict[str, str]) -> str:
+    """The plan's values with where each came from (an option, the sweep file, a default)."""
+    from mjx_landing.campaign import spec as spec_lib
+
+    return "plan: " + "; ".join(
+        f"{k} {v} ({origins[k]})" for k, v in spec_lib.plan_values(s).items()
+    )
+
+
 def check_presets(spec) -> None:
     """Every terrain preset of the sweep with its overrides, as the run will build them:
     `InvalidConfig` naming the experiment (no JAX, no MuJoCo)."""
@@ -152,21 +180,46 @@ def _dry_run_spec(spec, out: Path, args: argparse.Namespace):
 
 
 def _settings_lines(spec) -> dict[str, str]:
-    """The sweep's non-default controller and physics settings, as printed and as they
-    head the report (so a table says what produced it)."""
-    return {
-        label: ", ".join(f"{k}={v}" for k, v in fields)
+    """The sweep's setup and non-default controller and physics settings, as printed and
+    as they head the report (so a table says what produced it)."""
+    out = {"setup": spec.setup} if spec.setup != "default" else {}
+    out.update(
+        (label, ", ".join(f"{k}={v}" for k, v in fields))
         for label, fields in (("controller", spec.controller), ("physics", spec.physics))
         if fields
-    }
+    )
+    return out
 
 
-def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
+def write_table2_report(
+    df, out: Path, spec, title: str, head: dict, finalize, margin: str | None = None
+) -> str:
+    """The Table II report of a finished sweep (after ``finalize(record)`` has written
+    run.json with the record `report DIR` rebuilds it from); returns what to print."""
+    from mjx_landing.analysis import report  # only where the results are written
+
+    rep = _report_record(spec, title, head)
+    if margin is not None:
+        rep["margin"] = str(margin)
+    finalize(rep)
+    paths = report.write_table2(df, out, **rep)
+    names = ", ".join(p.name for p in (paths.md, paths.csv, paths.png, paths.html))
+    return f"wrote {out}/results.parquet, run.json, {names}\n" + paths.md.read_text()
+
+
+def run_sweep_command(
+    spec, out: Path, args: argparse.Namespace, title: str, cluster, writer=None
+) -> int:
+    """Run or resume a sweep for a command (this worker's chunks), then write the results
+    and, with ``writer`` (default `write_table2_report`), the report: process 0, or the
+    last independent worker."""
+    return _run(spec, out, args, title, cluster, writer or write_table2_report)
+
+
+def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster, writer=None) -> int:
     """Shared by `table2` and `sweep`: run or resume (this worker's chunks), then write
     the results and the report (process 0, or the last independent worker)."""
-    import time
-
-    from mjx_landing.campaign import engine, jobs, workers
+    from mjx_landing.campaign import engine
     from mjx_landing.campaign import spec as spec_lib
 
     n, pid = cluster.num_processes, cluster.process_id
@@ -183,6 +236,21 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
             process_id=pid, num_processes=n,
         )  # fmt: skip
         return 0
+    from mjx_landing.campaign import lock
+
+    # Held for the whole run (the engine's own hold re-enters it): a second run, a
+    # read-only folder or an --out under a file stop here, before JAX starts.
+    with lock.hold(out, pid, n):
+        return _run_locked(spec, out, args, title, cluster, writer or write_table2_report)
+
+
+def _run_locked(spec, out: Path, args: argparse.Namespace, title: str, cluster, writer) -> int:
+    """`_run` once the folder's lock is held."""
+    import time
+
+    from mjx_landing.campaign import engine, jobs, workers
+
+    n, pid = cluster.num_processes, cluster.process_id
     common.start_cluster(cluster, args)
     import jax
 
@@ -224,16 +292,14 @@ def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster) -> int:
     }
 
     def finish(df):
-        from mjx_landing.analysis import report  # only where the results are written
-
         wall = time.perf_counter() - t0
         head = {"device": meta["device"], "seed": spec.seed, **settings}
-        rep = _report_record(spec, title, {**head, "wall time [s]": round(wall, 1)})
-        engine.finalize(out, {**meta, "wall_time_s": wall, "report": rep})
-        paths = report.write_table2(df, out, **rep)
-        names = ", ".join(p.name for p in (paths.md, paths.csv, paths.png, paths.html))
-        print(f"wrote {out}/results.parquet, run.json, {names}")
-        print(paths.md.read_text())
+        head["wall time [s]"] = round(wall, 1)
+
+        def finalize(record):
+            engine.finalize(out, {**meta, "wall_time_s": wall, "report": record})
+
+        print(writer(df, out, spec, title, head, finalize))
 
     try:
         df = workers.run_sweep_worker(spec, out, runner, cluster, meta=meta, finish=finish)
@@ -282,6 +348,15 @@ def _estimate_error(args: argparse.Namespace) -> str | None:
     return None
 
 
+def _one_bandwidth(s) -> str | None:
+    if len(s.swing_bandwidths) > 1:
+        return (
+            "a Table II compares variants at one swing-foot bandwidth; give one factor in "
+            "swing_bandwidths (`mjx-landing calibrate` runs several)."
+        )
+    return None
+
+
 def cmd_table2(args: argparse.Namespace) -> int:
     from mjx_landing.campaign import settings, spec
     from mjx_landing.config.gains import gain_set_arg
@@ -291,20 +366,46 @@ def cmd_table2(args: argparse.Namespace) -> int:
         return common.fail(err)
     if args.terrains is not None and args.terrains <= 0:
         return common.fail(f"--terrains must be a positive integer, got {args.terrains}.")
+    if args.seed is not None and args.seed < 0:
+        return common.fail(f"--seed must be an integer >= 0, got {args.seed}.")
     cluster, err = common.cluster(args)
     if err:
         return common.fail(err)
     try:
         # A --config file is taken as written: an option overrides it only when given.
         overrides: dict = {}
-        origin = {"seed": "--seed", "terrains": "--terrains"}
+        flags = {}  # field -> the option that set it
         if args.seed is not None:
-            overrides["seed"] = args.seed
+            overrides["seed"], flags["seed"] = args.seed, "--seed"
         elif args.config is None:
-            overrides["seed"], origin["seed"] = 0, "default"
-        else:
-            origin["seed"] = args.config
-        if args.terrains is None and args.config is None:
+            overrides["seed"], flags["seed"] = 0, "default"
+        # Without --terrains or --config the count depends on the device: everything is
+        # checked with one terrain first, so that no bad input waits for JAX to start.
+        device_terrains = args.terrains is None and args.config is None
+        if args.terrains is not None or device_terrains:
+            overrides["terrains"], flags["terrains"] = args.terrains or 1, "--terrains"
+        if args.gains is not None:
+            # a preset stays a name; a file's set is inline, named after the file's stem
+            overrides["gains"] = [gain_set_arg(args.gains).to_spec()]
+            flags["gains"] = "--gains"
+        if args.chunk_size is not None:
+            overrides["chunk_size"], flags["chunk_size"] = args.chunk_size, "--chunk-size"
+        if args.controller is not None:
+            overrides["controller"] = settings.parse_fields(args.controller)
+            flags["controller"] = "--controller"
+        if args.physics is not None:
+            overrides["physics"] = settings.parse_fields(args.physics)
+            flags["physics"] = "--physics"
+        config = args.config or "table2"
+        common.setup_overrides(args, config, overrides, flags)
+        s = spec.load_sweep(config, overrides=overrides)
+        check_presets(s)
+        if device_terrains:
+            if not args.dry_run:  # a folder that cannot be written is said before JAX
+                from mjx_landing.campaign import lock
+
+                with lock.hold(Path(args.out), cluster.process_id, cluster.num_processes):
+                    pass
             common.start_cluster(cluster, args)  # before JAX picks its backend
             import jax
 
@@ -312,26 +413,22 @@ def cmd_table2(args: argparse.Namespace) -> int:
             # one terrain per experiment (8 rollouts) takes about 4.5 minutes, most of it
             # compiling; 16 take about an hour.
             cpu = jax.default_backend() == "cpu"
-            args.terrains = 1 if cpu else 1000
-            origin["terrains"] = f"default on {'a CPU' if cpu else 'an accelerator'}"
-        elif args.terrains is None:
-            origin["terrains"] = args.config
-        if args.terrains is not None:
-            overrides["terrains"] = args.terrains
-        if args.gains is not None:
-            # a preset stays a name; a file's set is inline, named after the file's stem
-            overrides["gains"] = [gain_set_arg(args.gains).to_spec()]
-        if args.chunk_size is not None:
-            overrides["chunk_size"] = args.chunk_size
-        if args.controller is not None:
-            overrides["controller"] = settings.parse_fields(args.controller)
-        if args.physics is not None:
-            overrides["physics"] = settings.parse_fields(args.physics)
-        s = spec.load_sweep(args.config or "table2", overrides=overrides)
+            overrides["terrains"] = 1 if cpu else 1000
+            flags["terrains"] = f"default on {'a CPU' if cpu else 'an accelerator'}"
+            s = spec.load_sweep(config, overrides=overrides)
     except MjxLandingError as e:
         return common.fail(str(e))
-    print(f"seed {s.seed} ({origin['seed']}), terrains {s.terrains} ({origin['terrains']})")
-    return _run(s, Path(args.out), args, "Table II: landing success on uneven terrain", cluster)
+    print(plan_line(s, spec.field_origins(config, flags)))
+    if err := _one_bandwidth(s):
+        return common.fail(err)
+    if args.margin is not None and not Path(args.margin, "margin.csv").is_file():
+        return common.fail(
+            f"--margin {args.margin}: there is no margin.csv there; give the folder of a "
+            "finished `mjx-landing margin` run."
+        )
+    title = "Table II: landing success on uneven terrain"
+    writer = functools.partial(write_table2_report, margin=args.margin)
+    return _run(s, Path(args.out), args, title, cluster, writer)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -342,9 +439,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if err or (err := _estimate_error(args)):
         return common.fail(err)
     try:
-        s = spec.load_sweep(args.file)
+        overrides, flags = {}, {}
+        common.setup_overrides(args, args.file, overrides, flags)
+        s = spec.load_sweep(args.file, overrides=overrides or None)
+        check_presets(s)
     except MjxLandingError as e:
         return common.fail(str(e))
+    print(plan_line(s, spec.field_origins(args.file, flags)))
+    if err := _one_bandwidth(s):
+        return common.fail(err)
     return _run(s, Path(args.out), args, f"Sweep {s.name}", cluster)
 
 

@@ -86,9 +86,13 @@ class VariantParams(NamedTuple):
     heel_angle: jax.Array  # () rad toe-up angle at touchdown (HS)
     hac: jax.Array  # () 1.0 with hybrid admittance control
     gains: hac_lib.HACGains  # (3,) each
+    # () factor b of the swing-foot task's gains, eq. (4): K_p b^2, K_v b (1: WBCConfig's)
+    swing_bandwidth: jax.Array | float = 1.0
 
 
-def variant_params(style: str, heel_angle_deg: float, hac: bool, gains) -> VariantParams:
+def variant_params(
+    style: str, heel_angle_deg: float, hac: bool, gains, swing_bandwidth: float = 1.0
+) -> VariantParams:
     """VariantParams for one variant (numpy float64; cast by the caller)."""
     g = hac_lib.make_gains(gains) if isinstance(gains, str | dict) else gains
     hs = style == "HS"
@@ -97,6 +101,7 @@ def variant_params(style: str, heel_angle_deg: float, hac: bool, gains) -> Varia
         heel_angle=np.float64(np.deg2rad(heel_angle_deg) if hs else 0.0),
         hac=np.float64(bool(hac)),
         gains=hac_lib.HACGains(*(np.asarray(a, np.float64) for a in g)),
+        swing_bandwidth=np.float64(swing_bandwidth),
     )
 
 
@@ -270,6 +275,7 @@ def walk_refs(
         foot_task=jnp.stack(task),
         stance=jnp.stack(stance),
         corner_active=jnp.stack(corners),
+        foot_bandwidth=jnp.asarray(vp.swing_bandwidth, dtype),
     )
     st = st._replace(swing_start=swing_start, swing_start_pitch=swing_start_pitch, hac=hac_st)
     return refs, st

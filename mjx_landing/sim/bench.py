@@ -76,14 +76,66 @@ def programs(
             jax.vmap(rollout.make_simulate(silent.walker(c.mx)), in_axes=(in_axes, 0, None, 0))
         )
 
+    phys = jax.jit(jax.vmap(physics_only(physics_steps), in_axes=(in_axes, 0)))
+    return Programs(full, (mx_b, c.d0, sched, jobs_vp), phys, (mx_b, c.d0), c.setup.m_c, quiet_fn)
+
+
+def physics_only(steps: int):
+    """(m, d) -> qpos after ``steps`` plain MJX steps at the data's control (zero)."""
+
     def physics(m, d):
         def body(d, _):
             return mjx.step(m, d), None
 
-        return jax.lax.scan(body, d, None, length=physics_steps)[0].qpos
+        return jax.lax.scan(body, d, None, length=steps)[0].qpos
 
-    phys = jax.jit(jax.vmap(physics, in_axes=(in_axes, 0)))
-    return Programs(full, (mx_b, c.d0, sched, jobs_vp), phys, (mx_b, c.d0), c.setup.m_c, quiet_fn)
+    return physics
+
+
+#: The terrains `terrain_cost` compares: no tiles, a tile under each landing, the field.
+TERRAIN_COST_PRESETS = ("flat", "exp2", "exp2_grid")
+
+
+def terrain_cost(B: int, steps: int, presets=TERRAIN_COST_PRESETS, params=None) -> list[dict]:
+    """Physics-only MJX steps/s of the walking scene on each terrain preset, batch B, one
+    run: what the tiles cost (contact pairs grow with the tile count; `terrain.scene`
+    bounds the pairs MJX tests per step). Ratios are against the first preset."""
+    runner = experiment.ChunkRunner(B, verbose=False, params=params)
+    rows: list[dict] = []
+    for name in presets:
+        c = runner.program(name, {}, 10, compile=False)
+        samples = terrain_lib.sample_batch(c.preset, c.layout, 0, np.arange(B))
+        mx_b, in_axes = terrain_lib.batch_model(c.mx, c.tile_ids, samples)
+        fn = jax.jit(jax.vmap(physics_only(steps), in_axes=(in_axes, 0)))
+        compile_s, t = _timed(fn, mx_b, c.d0, repeats=2)
+        impl = c.d0._impl
+        rows.append(
+            {
+                "terrain": name,
+                "tiles": int(np.asarray(c.tile_ids).size),
+                "batch": B,
+                "physics_steps_per_s": B * steps / t,
+                "compile_s": compile_s,
+                "contact_slots": int(impl.contact.dist.shape[-1]),
+                "constraint_rows": int(impl.efc_J.shape[-2]),
+            }
+        )
+        rows[-1]["cost_vs_first"] = rows[0]["physics_steps_per_s"] / rows[-1]["physics_steps_per_s"]
+    return rows
+
+
+def terrain_cost_markdown(rows: list[dict]) -> str:
+    out = (
+        "| terrain | tiles | batch | physics steps/s | time vs " + rows[0]["terrain"] + " | "
+        "contact slots | constraint rows | compile [s] |\n|---|---|---|---|---|---|---|---|\n"
+    )
+    for r in rows:
+        out += (
+            f"| {r['terrain']} | {r['tiles']} | {r['batch']} | {r['physics_steps_per_s']:,.0f} | "
+            f"{r['cost_vs_first']:.2f}x | {r['contact_slots']} | {r['constraint_rows']} | "
+            f"{r['compile_s']:.0f} |\n"
+        )
+    return out
 
 
 def _timed(fn, *args, repeats: int = 1):

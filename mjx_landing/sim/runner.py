@@ -132,7 +132,8 @@ def variant_batch(jobs: pd.DataFrame) -> ctl.VariantParams:
     for row in jobs.to_dict("records"):
         hac = bool(row["hac"])
         g = gains_lib.GainSet.from_row(str(row["gains"]), row).arrays() if hac else off
-        vps.append(ctl.variant_params(row["style"], float(row["heel_angle_deg"]), hac, g))
+        b = float(row.get("swing_bandwidth", 1.0))
+        vps.append(ctl.variant_params(row["style"], float(row["heel_angle_deg"]), hac, g, b))
     return jax.tree_util.tree_map(lambda *a: np.stack(a), *vps)
 
 

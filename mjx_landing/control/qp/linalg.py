@@ -14,6 +14,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from mjx_landing.control.config import FACTORS  # the values of Settings.factor
 from mjx_landing.control.qp.stacked import Data, State
 
 __all__ = [
@@ -26,9 +27,6 @@ __all__ = [
     "resolve_factor",
     "tri_inv",
 ]
-
-FACTORS = ("xla", "pallas", "pallas-interpret", "auto")
-"""The values of Settings.factor."""
 
 
 class Factor(NamedTuple):

@@ -1,0 +1,48 @@
+#!/bin/bash
+# Device call: the paper setup and the evaluations that use it (docs/setups.md).
+#   STAGE=calibrate  the calibration rule on seed 1 (200 terrains x 7 factors, FF, exp2),
+#                    then writes sweeps/setups/paper.toml on the device from its choice and
+#                    runs Table II with it on the grid layout (N_GRID terrains, seed 2)
+#   STAGE=table2     Table II with --setup paper, footstep layout, N terrains, seed 2
+#                    (B=<factor> writes paper.toml first, for a fresh machine)
+#   STAGE=margin     the margin at the default setup and, with time left, the grid bench
+# Every folder is under $OUT, so what a call finishes comes back (and a sweep resumes).
+# Carry [".whl_min"] (benchmarks/device/prepare.sh builds it).
+[ -f /tmp/keep/site/mujoco/__init__.py ] || python3 -m pip install -q --no-index --no-deps \
+  --no-compile --no-cache-dir --upgrade --target /tmp/keep/site .whl_min/*.whl >/dev/null 2>&1 \
+  || exit 1
+export PYTHONPATH=/tmp/keep/site:$PWD PYTHONUNBUFFERED=1 MJX_LANDING_CACHE_DIR=/tmp/keep/xla
+mkdir -p /tmp/keep/xla && chmod 700 /tmp/keep/xla
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
+python3 -m mjx_landing --version
+M="python3 -m mjx_landing"
+paper() {  # sweeps/setups/paper.toml with swing_bandwidth = $1
+  printf '%s\n' "name = \"paper\"" \
+    "description = \"Swing-foot bandwidth factor $1, chosen by the calibration rule.\"" \
+    "[controller]" "swing_bandwidth = $1" > sweeps/setups/paper.toml
+}
+timed() { local t0=$(date +%s.%N); "$@"; echo "wall [s] $(echo "$(date +%s.%N) - $t0" | bc): $*"; }
+case "${STAGE:-calibrate}" in
+calibrate)
+  timed timeout ${T_CAL:-330} $M calibrate --terrains ${N_CAL:-200} --seed 1 \
+    --out $OUT/calibration_paper --no-progress 2>&1 | grep -v "it/s\]$" | tail -30
+  B=$(python3 -c "import json; print(json.load(open('$OUT/calibration_paper/calibration.json'))['chosen_factor'])")
+  echo "chosen factor: $B"
+  [ "$B" = "None" ] && exit 0
+  paper "$B"; cp sweeps/setups/paper.toml $OUT/
+  [ "${N_GRID:-500}" = 0 ] && exit 0
+  timed timeout ${T_T2:-240} $M table2 --setup paper --layout grid --terrains ${N_GRID:-500} \
+    --seed 2 --out $OUT/table2_paper_grid --no-progress 2>&1 | grep -v "it/s\]$" | tail -40
+  ;;
+table2)
+  [ -n "$B" ] && paper "$B"
+  timed timeout ${T_T2:-560} $M table2 --setup paper --terrains ${N:-1000} --seed 2 \
+    --out $OUT/table2_paper_footstep --no-progress 2>&1 | grep -v "it/s\]$" | tail -40
+  ;;
+margin)
+  timed timeout ${T_M:-450} $M margin --terrains ${N_M:-200} --levels 8 --seed 2 \
+    --out $OUT/margin_default --no-progress 2>&1 | grep -v "it/s\]$" | tail -40
+  timed timeout ${T_B:-100} $M bench --batch 4096 --ticks 300 --terrain-cost \
+    --json $OUT/bench_grid.json 2>&1 | tail -20
+  ;;
+esac
