@@ -325,3 +325,22 @@ def test_swing_bandwidths_are_a_per_rollout_axis_of_the_jobs():
     assert list(vp.swing_bandwidth) == list(df["swing_bandwidth"])
     with pytest.raises(Exception, match="swing_bandwidths"):
         spec.load_sweep("table2", overrides={"swing_bandwidths": [0.0]})
+
+
+def test_doe_and_figures_take_a_setup(tmp_path, capsys):
+    setup = tmp_path / "stiff.toml"
+    setup.write_text('name = "stiff"\n[controller]\nswing_bandwidth = 1.5\n')
+    out = tmp_path / "doe"
+    argv = ["doe", "--design", "lhs", "--points", "4", "--terrains", "1", "--dry-run",
+            "--setup", str(setup), "--out", str(out)]  # fmt: skip
+    assert cli.main(argv) == 0
+    from mjx_landing.tuning import doe
+
+    cfg = doe.load_config(None)
+    import dataclasses
+
+    coded = [[0.0] * len(cfg.factors)]
+    spec = doe.design_spec(dataclasses.replace(cfg, setup=str(setup)), coded, 1, 0)
+    assert dict(spec.controller) == {"swing_bandwidth": 1.5} and spec.setup == str(setup)
+    code, err = _run(["figures", "--out", str(tmp_path / "f"), "--setup", "nosuch"], capsys)
+    assert code == 2 and "Setup 'nosuch' not found" in err

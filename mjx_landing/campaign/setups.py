@@ -65,7 +65,7 @@ def load_setup(ref: str | Path | None) -> Setup:
         return Setup(DEFAULT_SETUP)
     path = Path(ref) if paths.is_path_ref(ref) else setups_dir() / f"{ref}.toml"
     if not path.is_file():
-        known = ", ".join([DEFAULT_SETUP, *list_setups()])
+        known = ", ".join(sorted({DEFAULT_SETUP, *list_setups()}))
         raise InvalidConfig(
             f"Setup {str(ref)!r} not found: there is no file {path}; use one of {known} or "
             "the path of a setup .toml file."

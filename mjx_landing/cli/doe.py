@@ -8,6 +8,7 @@ after every one of them has been checked.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 from typing import Any
@@ -71,6 +72,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default=None,
         help="terrains of the confirmation run, >= 0 (default: --terrains; 0 skips it)",
     )
+    p.add_argument(
+        "--setup", default=None,
+        help="named setup the rollouts run under (sweeps/setups/: default, paper) or FILE.toml "
+        "(default: default)",
+    )  # fmt: skip
     p.add_argument("--dry-run", action="store_true", help="print the plan, run nothing")
     p.add_argument(
         "--estimate",
@@ -109,12 +115,14 @@ def cmd_doe(args: argparse.Namespace) -> int:
     """
     design = _check_args(args)
     cfg = doe.load_config(args.config, terrain=args.terrain, variant=args.variant)
+    if args.setup is not None:
+        cfg = dataclasses.replace(cfg, setup=args.setup)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InvalidConfig(f"--out {out} exists and is not a directory; use another --out.")
     coded = doe.make_design(cfg, design, args.points, args.seed)  # checks sizes, before JAX
     chunk = doe.chunk_size_for(args.batch, len(coded))
-    doe.design_spec(cfg, coded, args.terrains, args.seed, chunk)
+    spec = doe.design_spec(cfg, coded, args.terrains, args.seed, chunk)  # checks the setup
     common = dict(
         design=design,
         points=args.points,
@@ -139,7 +147,9 @@ def cmd_doe(args: argparse.Namespace) -> int:
 
     def runner(b: int):
         if b not in runners:
-            runners[b] = experiment.ChunkRunner(b)
+            runners[b] = experiment.ChunkRunner(
+                b, wcfg=spec.wbc_config(), params=spec.physics_params()
+            )
         return runners[b]
 
     bd = doe.stage_chunk_size(out / "design", chunk)  # a resumed folder keeps its chunk size

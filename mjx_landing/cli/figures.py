@@ -27,6 +27,11 @@ def add_parser(subparsers) -> None:
         "--trial", type=int, default=0,
         help="Fig. 7: which terrain trial of Experiment 1 it walks (default: 0)",
     )  # fmt: skip
+    p.add_argument(
+        "--setup", default=None,
+        help="named setup the rollouts run under (sweeps/setups/: default, paper) or "
+        "FILE.toml (default: default)",
+    )  # fmt: skip
     p.set_defaults(func=cmd_figures)
 
 
@@ -40,8 +45,16 @@ def cmd_figures(args: argparse.Namespace) -> int:
     for flag, v in (("--seed", args.seed), ("--trial", args.trial)):
         if not 0 <= v < 2**31:
             return common.fail(f"{flag} must be an integer within 0..2**31-1, got {v}.")
+    from mjx_landing.campaign import setups
+    from mjx_landing.errors import MjxLandingError
+
+    try:
+        setup = setups.load_setup(args.setup)
+    except MjxLandingError as e:
+        return common.fail(str(e))
     from mjx_landing.paper import figures
 
-    for p in figures.write_all(Path(args.out), which, seed=args.seed, trial=args.trial):
+    out = Path(args.out)
+    for p in figures.write_all(out, which, seed=args.seed, trial=args.trial, setup=setup):
         print(f"wrote {p} (and its CSV)")
     return 0

@@ -44,11 +44,17 @@ def _jobs(terrain: str, variants: list[dict], steps: int = 10, seed: int = 0, tr
     return pd.DataFrame(rows)
 
 
-def _run(terrain: str, variants: list[dict], **kw):
+def _run(terrain: str, variants: list[dict], setup=None, **kw):
     from mjx_landing.sim import runner as experiment
 
     jobs = _jobs(terrain, variants, **kw)
-    runner = experiment.ChunkRunner(len(jobs), log_every=LOG_EVERY)
+    wcfg = params = None
+    if setup is not None:  # a `campaign.setups.Setup`: its controller and physics
+        from mjx_landing.campaign import settings
+
+        wcfg = settings.controller_config(setup.controller, setup.source)
+        params = settings.physics_params(setup.physics, setup.source)
+    runner = experiment.ChunkRunner(len(jobs), log_every=LOG_EVERY, wcfg=wcfg, params=params)
     res = runner(jobs)
     c = runner.last_program
     log = {k: np.asarray(v) for k, v in runner.last_logs._asdict().items()}
@@ -62,9 +68,9 @@ def _obstacle_touchdown(c) -> tuple[int, float]:
     return int(plan.footstep_foot[fs]), float(plan.footstep_time[fs])
 
 
-def fig5(out: Path) -> Path:
+def fig5(out: Path, setup=None) -> Path:
     """FF vs HS over the 1 cm obstacle: foot z velocity and contact force at contact."""
-    _, res, log, c = _run("obstacle", [{"variant": "FF"}, {"variant": "HS"}])
+    _, res, log, c = _run("obstacle", [{"variant": "FF"}, {"variant": "HS"}], setup)
     foot, td = _obstacle_touchdown(c)
     t = log["time"][0]
     sel = (t >= td + WINDOW[0]) & (t <= td + WINDOW[1])
@@ -92,10 +98,10 @@ def fig5(out: Path) -> Path:
     return path
 
 
-def fig6(out: Path) -> Path:
+def fig6(out: Path, setup=None) -> Path:
     """small / proposed / large gains after an early contact: foot vs CoM/ZMP errors."""
     sets = ("small", "proposed", "large")
-    _, res, log, c = _run("obstacle", [{"variant": "HS+HAC", "gains": g} for g in sets])
+    _, res, log, c = _run("obstacle", [{"variant": "HS+HAC", "gains": g} for g in sets], setup)
     foot, td = _obstacle_touchdown(c)
     t = log["time"][0]
     sel = (t >= td + WINDOW[0]) & (t <= td + WINDOW[1])
@@ -143,10 +149,10 @@ def fig6(out: Path) -> Path:
     return path
 
 
-def fig7(out: Path, seed: int = 0, trial: int = 0) -> Path:
+def fig7(out: Path, seed: int = 0, trial: int = 0, setup=None) -> Path:
     """Top view of foot and ZMP paths, FF vs HS+HAC on one Experiment 1 terrain."""
     _, res, log, c = _run(
-        "exp1", [{"variant": "FF"}, {"variant": "HS+HAC"}], seed=seed, trial=trial
+        "exp1", [{"variant": "FF"}, {"variant": "HS+HAC"}], setup, seed=seed, trial=trial
     )
     plan = c.setup.plan
     fig, ax = plt.subplots(2, 1, figsize=(12, 6), sharex=True, sharey=True)
@@ -181,7 +187,7 @@ def fig7(out: Path, seed: int = 0, trial: int = 0) -> Path:
     return path
 
 
-def fig3(out: Path) -> Path:
+def fig3(out: Path, setup=None) -> Path:
     from mjx_landing.paper import impact
 
     impact.write_fig3(out)
@@ -192,15 +198,22 @@ FIGURES = {"fig3": fig3, "fig5": fig5, "fig6": fig6, "fig7": fig7}
 
 
 def write_all(
-    out: str | Path, which: list[str] | None = None, *, seed: int = 0, trial: int = 0
+    out: str | Path,
+    which: list[str] | None = None,
+    *,
+    seed: int = 0,
+    trial: int = 0,
+    setup=None,
 ) -> list[Path]:
     """Write the figures ``which`` (default all) into ``out``; Fig. 7 walks the
-    Experiment 1 terrain of (``seed``, ``trial``)."""
+    Experiment 1 terrain of (``seed``, ``trial``). ``setup``: a `campaign.setups.Setup`
+    the rollouts run under (None: the controller as built); Fig. 3 is the impact map and
+    runs no rollout."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for name in which or list(FIGURES):
         print(f"{name} ...", flush=True)
         kw = {"seed": seed, "trial": trial} if name == "fig7" else {}
-        paths.append(FIGURES[name](out, **kw))
+        paths.append(FIGURES[name](out, setup=setup, **kw))
     return paths

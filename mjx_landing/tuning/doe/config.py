@@ -124,6 +124,8 @@ class DoeConfig:
     ridge_alpha: float = 0.05
     weights: tuple[tuple[str, float], ...] = tuple(DEFAULT_WEIGHTS.items())
     confirm_seed_offset: int = 1000
+    setup: str = "default"
+    """The named setup the design's rollouts run under (`campaign.setups`; ``--setup``)."""
     source: str = field(default="<dict>", compare=False)
 
     @property

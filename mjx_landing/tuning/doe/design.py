@@ -250,8 +250,10 @@ def _inline(name: str, row: Mapping[str, float]) -> dict[str, Any]:
 def _spec(cfg: DoeConfig, name: str, gains: list, terrains: int, seed: int, batch: int, desc: str):
     from mjx_landing import campaign
 
+    setup = {} if cfg.setup == "default" else {"setup": cfg.setup}
     return campaign.SweepSpec.from_dict(
         {
+            **setup,
             "name": name,
             "description": desc,
             "seed": seed,
