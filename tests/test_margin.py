@@ -314,3 +314,35 @@ def test_write_margin_one_censored_variant(tmp_path):
     assert "above" in md
     assert pd.read_csv(paths[1])["censored"].tolist() == ["above"]
     assert paths[2].stat().st_size > 0
+
+
+def test_a_margin_folder_is_reported_as_a_margin(tmp_path, capsys):
+    """The margin command's sweep (one experiment per level on the same terrains), run
+    with fake chunks: `report DIR` writes margin.md/csv/png from the record in run.json,
+    not a Table II."""
+    import argparse
+    import json
+
+    from test_sweep import fake_metrics
+
+    from mjx_landing import campaign, cli
+    from mjx_landing.cli import margin as margin_cli
+
+    args = argparse.Namespace(
+        variants=["FF", "HS+HAC"], levels=3, max_severity=2.0, seed=5, terrain="exp2",
+        gains=None, chunk_size=None, setup=None, layout=None,
+    )  # fmt: skip
+    spec = margin_cli.margin_spec(args, 6)
+    assert [e.name for e in spec.experiments] == ["s0", "s1", "s2"]
+    assert {e.overrides_dict["tile_thickness"] for e in spec.experiments} != {0.1}
+    out = tmp_path / "m"
+    df = campaign.run_sweep(spec, out, fake_metrics, progress=False)
+    sev = {e.name: float(e.overrides_dict["severity"]) for e in spec.experiments}
+    frame = margin.results_frame(df, sev)
+    assert sorted(frame["severity"].unique()) == [0.0, 1.0, 2.0] and len(frame) == len(df)
+    run = json.loads((out / "run.json").read_text())
+    run["report"] = {"kind": "margin", "title": "t", "meta": {"seed": 5}, "severities": sev}
+    (out / "run.json").write_text(json.dumps(run))
+    assert cli.main(["report", str(out)]) == 0
+    assert (out / "margin.md").is_file() and not (out / "table2.md").exists()
+    assert "margin.md" in capsys.readouterr().out

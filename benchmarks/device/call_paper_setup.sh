@@ -2,7 +2,7 @@
 # Device call: the paper setup and the evaluations that use it (docs/setups.md).
 #   STAGE=calibrate  the calibration rule on seed 1 (200 terrains x 7 factors, FF, exp2),
 #                    then writes sweeps/setups/paper.toml on the device from its choice and
-#                    runs Table II with it on the grid layout (N_GRID terrains, seed 2)
+#                    runs Table II with it (LAYOUT footstep or grid, N_T2 terrains, seed 2)
 #   STAGE=table2     Table II with --setup paper, footstep layout, N terrains, seed 2
 #                    (B=<factor> writes paper.toml first, for a fresh machine)
 #   STAGE=margin     the margin at the default setup and, with time left, the grid bench
@@ -30,9 +30,10 @@ calibrate)
   echo "chosen factor: $B"
   [ "$B" = "None" ] && exit 0
   paper "$B"; cp sweeps/setups/paper.toml $OUT/
-  [ "${N_GRID:-500}" = 0 ] && exit 0
-  timed timeout ${T_T2:-240} $M table2 --setup paper --layout grid --terrains ${N_GRID:-500} \
-    --seed 2 --out $OUT/table2_paper_grid --no-progress 2>&1 | grep -v "it/s\]$" | tail -40
+  [ "${N_T2:-400}" = 0 ] && exit 0
+  timed timeout ${T_T2:-270} $M table2 --setup paper --layout ${LAYOUT:-footstep} \
+    --terrains ${N_T2:-400} --seed 2 --out $OUT/table2_paper_${LAYOUT:-footstep} \
+    --no-progress 2>&1 | grep -v "it/s\]$" | tail -40
   ;;
 table2)
   [ -n "$B" ] && paper "$B"

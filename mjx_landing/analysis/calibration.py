@@ -39,9 +39,28 @@ __all__ = [
     "Choice",
     "choose_factor",
     "rule_text",
+    "rates_from_results",
     "run_calibration",
     "write_calibration",
 ]
+
+
+def rates_from_results(df: pd.DataFrame) -> pd.DataFrame:
+    """``factor, successes, n`` per swing-foot bandwidth factor of a calibration sweep's
+    results (column ``swing_bandwidth``), for `choose_factor`."""
+    missing = [c for c in ("swing_bandwidth", "success") if c not in df.columns]
+    if missing:
+        raise InvalidConfig(
+            f"the results lack the column(s) {', '.join(missing)}; give the results of "
+            "`mjx-landing calibrate`."
+        )
+    return (
+        df.groupby("swing_bandwidth")["success"]
+        .agg(successes="sum", n="size")
+        .reset_index()
+        .rename(columns={"swing_bandwidth": "factor"})
+    )
+
 
 #: The fixed grid of swing-foot bandwidth factors b tried, in increasing order.
 DEFAULT_GRID: tuple[float, ...] = (1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0)

@@ -64,8 +64,36 @@ __all__ = [
     "level_table",
     "margin_table",
     "plot_margin",
+    "results_frame",
     "write_margin",
 ]
+
+
+def results_frame(df: pd.DataFrame, severities: Mapping[str, float]) -> pd.DataFrame:
+    """The rows a margin reads from a sweep's results (the contract of `analysis.stats`):
+    ``severities`` maps each experiment (one per level) to its severity; a HAC variant is
+    named with its gain set (``FF+HAC[proposed]``) where the results hold several."""
+    stats.require_columns(df, ["experiment", "variant", "gains", "trial", "success"], "margin")
+    unknown = sorted(set(df["experiment"]) - set(severities))
+    if unknown:
+        raise InvalidConfig(
+            f"experiment(s) {', '.join(map(repr, unknown))} have no severity level; give "
+            "the results of a margin run."
+        )
+    several = df.loc[df["variant"].str.contains("HAC"), "gains"].nunique() > 1
+    label = [
+        f"{v}[{g}]" if several and "HAC" in v else v
+        for v, g in zip(df["variant"], df["gains"], strict=True)
+    ]
+    return pd.DataFrame(
+        {
+            "variant": label,
+            "trial": df["trial"].to_numpy(),
+            "severity": df["experiment"].map(dict(severities)).to_numpy(dtype=float),
+            "success": df["success"].to_numpy(dtype=bool),
+        }
+    )
+
 
 #: Columns a margin table needs.
 COLUMNS: tuple[str, ...] = ("variant", "trial", "severity", "success")

@@ -75,15 +75,11 @@ def _writer(threshold: float):
     def write(df, out: Path, spec, title: str, head: dict, finalize) -> str:
         from mjx_landing.analysis import calibration
 
-        finalize({"kind": "calibration", "title": title, "meta": head})
-        rates = (
-            df.groupby("swing_bandwidth")["success"]
-            .agg(successes="sum", n="size")
-            .reset_index()
-            .rename(columns={"swing_bandwidth": "factor"})
-        )
-        choice = calibration.choose_factor(rates, threshold=threshold)
         meta = {**head, "terrains": spec.terrains, "terrain": spec.experiments[0].terrain}
+        # What `report DIR` needs to write the same files again.
+        finalize({"kind": "calibration", "title": title, "meta": meta, "threshold": threshold})
+        rates = calibration.rates_from_results(df)
+        choice = calibration.choose_factor(rates, threshold=threshold)
         paths = calibration.write_calibration(out, choice, meta)
         chosen = choice.factor
         line = (

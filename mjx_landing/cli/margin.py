@@ -85,34 +85,14 @@ def margin_spec(args: argparse.Namespace, terrains: int):
     return spec.SweepSpec.from_dict(d, "mjx-landing margin")
 
 
-def margin_frame(df, spec):
-    """The per-rollout rows `analysis.margin` reads: variant (with the gain set where a
-    HAC variant has several), trial, severity (the level), success."""
-    import pandas as pd
-
-    sev = {e.name: float(e.overrides_dict["severity"]) for e in spec.experiments}
-    several = len(spec.gains) > 1
-    label = [
-        f"{v}[{g}]" if several and "HAC" in v else v
-        for v, g in zip(df["variant"], df["gains"], strict=True)
-    ]
-    return pd.DataFrame(
-        {
-            "variant": label,
-            "trial": df["trial"].to_numpy(),
-            "severity": df["experiment"].map(sev).to_numpy(dtype=float),
-            "success": df["success"].to_numpy(dtype=bool),
-        }
-    )
-
-
 def _write(df, out: Path, spec, title: str, head: dict, finalize) -> str:
     from mjx_landing.analysis import margin
 
-    finalize({"kind": "margin", "title": title, "meta": head})
-    meta = {**head, "terrains": spec.terrains, "levels": len(spec.experiments),
-            "terrain": spec.experiments[0].terrain}  # fmt: skip
-    paths = margin.write_margin(out, margin_frame(df, spec), meta)
+    sev = {e.name: float(e.overrides_dict["severity"]) for e in spec.experiments}
+    meta = {**head, "terrain": spec.experiments[0].terrain}
+    # What `report DIR` needs to write the same files again.
+    finalize({"kind": "margin", "title": title, "meta": meta, "severities": sev})
+    paths = margin.write_margin(out, margin.results_frame(df, sev), meta)
     return f"wrote {', '.join(str(p) for p in paths)}\n" + (out / "margin.md").read_text()
 
 

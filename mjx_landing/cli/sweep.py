@@ -478,9 +478,36 @@ def cmd_report(args: argparse.Namespace) -> int:
                 f"{a.stored.get('name', 'sweep')}"
             )
             paths = report.write_table2(a.table.to_pandas(), out, title=title)
+        elif (written := _rebuild_other(out, a.table.to_pandas())) is not None:
+            print(f"wrote {', '.join(map(str, written))}")
+            return 0
         else:
             paths = report.rebuild_report(out, results=a.table.to_pandas())
     except (FileNotFoundError, ValueError) as e:
         return common.fail(str(e))
     print(f"wrote {paths.md}, {paths.csv}, {paths.png}, {paths.html}")
     return 0
+
+
+def _rebuild_other(out: Path, df) -> list | None:
+    """The report of a margin or calibration run, from the record its run kept in
+    run.json (None for a Table II)."""
+    import json
+
+    try:
+        rec = json.loads((out / "run.json").read_text(encoding="utf-8")).get("report") or {}
+    except (OSError, ValueError):
+        return None
+    if rec.get("kind") == "margin":
+        from mjx_landing.analysis import margin
+
+        frame = margin.results_frame(df, rec["severities"])
+        return margin.write_margin(out, frame, rec.get("meta"))
+    if rec.get("kind") == "calibration":
+        from mjx_landing.analysis import calibration
+
+        rates = calibration.rates_from_results(df)
+        threshold = rec.get("threshold", calibration.DEFAULT_THRESHOLD)
+        choice = calibration.choose_factor(rates, threshold=threshold)
+        return calibration.write_calibration(out, choice, rec.get("meta"))
+    return None
