@@ -122,7 +122,7 @@ def main(argv=None) -> int:
                 "n": n,
                 "cell": stats.format_cell(k, n, lo, hi),
                 "failures": ", ".join(f"{m} {c}" for m, c in modes.items()),
-                "median_peak_force_n": float(g.peak_impact_force_n.median()),
+                "median_peak_force_n": float(g.impact_peak_force_n.median()),
             }
         )
     summary = pd.DataFrame(rows)

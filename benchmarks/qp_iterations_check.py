@@ -30,7 +30,7 @@ METRICS = (
     "zmp_error_rms_m",
     "foot_z_error_m",
     "foot_placement_error_max_m",
-    "peak_impact_force_n",
+    "impact_peak_force_n",
 )
 
 

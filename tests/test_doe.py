@@ -82,7 +82,7 @@ class Fake:
                     "success": ok,
                     "failure_mode": None if ok else "fell",
                     "failure_time_s": np.nan if ok else 5.0,
-                    "peak_impact_force_n": 600.0 * np.exp(0.3 * d2[r] + z[4]),
+                    "impact_peak_force_n": 600.0 * np.exp(0.3 * d2[r] + z[4]),
                     "foot_placement_error_max_m": 0.01,
                     "foot_z_error_m": 0.004 * np.exp(a + t + z[0]),
                     "foot_z_vel_error_mps": 0.05 * np.exp(a + t + z[1]),

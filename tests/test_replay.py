@@ -69,7 +69,7 @@ def test_replay_reproduces_the_stored_row(sweep_dir, tmp_path):
     )  # fmt: skip
     assert r.agrees, r.differences
     assert bool(r.replayed["success"]) == bool(row["success"])
-    for col in ("peak_impact_force_n", "com_error_rms_m", "zmp_error_rms_m"):
+    for col in ("impact_peak_force_n", "com_error_rms_m", "zmp_error_rms_m"):
         assert np.isclose(r.replayed[col], row[col], rtol=rp.EXACT_RTOL), col
     traj = np.load(r.files["trajectory"])
     n = traj["time"].size

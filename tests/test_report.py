@@ -47,7 +47,7 @@ def test_write_table2_files_and_markdown(tmp_path):
     # paper's reference values
     assert "1/10 (10 %)" in md and "8/10 (80 %)" in md
     assert "success_vs_severity.png" in md
-    assert "peak force [N]" in md
+    assert "impact peak [N]" in md
 
     csv = pd.read_csv(paths.csv)
     cells = stats.cell_table(df)

@@ -54,7 +54,13 @@ def make_fake_results(
                             "success": ok,
                             "failure_mode": None if ok else ("fell" if trial % 2 else "tilt"),
                             "failure_time_s": math.nan if ok else 5.0 + 0.1 * trial,
-                            "peak_impact_force_n": 800.0 + 400.0 * u[trial],
+                            "failed_landing": 0 if ok else 1 + trial % 3,
+                            "impact_peak_force_n": 800.0 + 400.0 * u[trial],
+                            "impact_impulse_ns": 5.0 * u[trial],
+                            "impact_velocity_jump_mps": 0.1 * u[trial],
+                            "first_contact_time_error_s": 0.02 * (u[trial] - 0.5),
+                            "zmp_excursion_after_landing_m": 0.01 * u[trial],
+                            "window_peak_force_n": 1000.0 + 400.0 * u[trial],
                             "foot_placement_error_max_m": 0.01 * u[trial],
                             "foot_z_error_m": 0.005 * u[trial],
                             "foot_z_vel_error_mps": 0.05 * u[trial],
@@ -176,7 +182,7 @@ def test_cell_table_values_and_format():
         lo, hi = stats.proportion_ci(r.k, r.n)
         assert r.cell == f"{r.k}/{r.n}, {r.k / r.n:.2f} [{lo:.2f}, {hi:.2f}]"
         sel = df[(df.experiment == r.experiment) & (df.variant == r.variant)]
-        assert r.median_peak_impact_force_n == pytest.approx(sel.peak_impact_force_n.median())
+        assert r.median_impact_peak_force_n == pytest.approx(sel.impact_peak_force_n.median())
         assert r.failures.count(":") <= 2
     # order: experiment, then the paper's variant order
     assert cells["variant"].tolist()[:4] == ["FF", "HS", "FF+HAC", "HS+HAC"]
@@ -194,7 +200,7 @@ def test_cell_table_seven_of_ten():
     )
     cells = stats.cell_table(df)
     assert cells["cell"].tolist() == ["7/10, 0.70 [0.40, 0.89]"]
-    assert math.isnan(cells["median_peak_impact_force_n"].iloc[0])  # absent column -> NaN
+    assert math.isnan(cells["median_impact_peak_force_n"].iloc[0])  # absent column -> NaN
 
 
 def test_table2_layout():

@@ -57,7 +57,13 @@ def fake_metrics(jobs: pd.DataFrame) -> pd.DataFrame:
             "success": success,
             "failure_mode": np.where(success, None, "fell").astype(object),
             "failure_time_s": np.where(success, np.nan, 1.0 + 0.25 * t),
-            "peak_impact_force_n": 400.0 + 10.0 * v + t,
+            "failed_landing": np.where(success, 0, 1 + t % 3),
+            "impact_peak_force_n": 400.0 + 10.0 * v + t,
+            "impact_impulse_ns": 2.0 + 0.1 * t,
+            "impact_velocity_jump_mps": 0.01 * (v + 1),
+            "first_contact_time_error_s": 0.001 * (t - 2),
+            "zmp_excursion_after_landing_m": 0.001 * v,
+            "window_peak_force_n": 600.0 + t,
             "foot_placement_error_max_m": 0.001 * (t + 1),
             "foot_z_error_m": 0.002 * (v + 1),
             "foot_z_vel_error_mps": 0.01 * a,
@@ -377,13 +383,13 @@ def test_shards_with_differing_column_types_concatenate(spec, tmp_path):
             r["success"] = True
             r["failure_mode"] = None
             r["failure_time_s"] = np.nan
-            r["peak_impact_force_n"] = r["peak_impact_force_n"].round().astype(np.int64)
+            r["impact_peak_force_n"] = r["impact_peak_force_n"].round().astype(np.int64)
         return r
 
     df = campaign.run_sweep(spec, tmp_path, mixed, progress=False)
     assert df["failure_mode"][df["chunk"] == 0].isna().all()
     assert set(df["failure_mode"].dropna()) == {"fell"}
-    assert df["peak_impact_force_n"].dtype == np.float64
+    assert df["impact_peak_force_n"].dtype == np.float64
     stats.validate_results(df)
 
 

@@ -71,7 +71,8 @@ _FILES = {
 
 # (column, header, scale) of the metric table in the Markdown report.
 _METRIC_DISPLAY: tuple[tuple[str, str, float, str], ...] = (
-    ("peak_impact_force_n", "peak force [N]", 1.0, ".0f"),
+    ("impact_peak_force_n", "impact peak [N]", 1.0, ".0f"),
+    ("window_peak_force_n", "window peak [N]", 1.0, ".0f"),
     ("foot_placement_error_max_m", "foot place. err max [mm]", 1e3, ".1f"),
     ("foot_z_error_m", "foot z err [mm]", 1e3, ".1f"),
     ("foot_z_vel_error_mps", "foot z vel err [mm/s]", 1e3, ".0f"),

@@ -20,7 +20,24 @@ column                     meaning
 ``failure_mode``           str or None/NaN: ``"nan"``, ``"fell"``, ``"tilt"``, ``"body_contact"``,
                            ``"not_still"``, ``"incomplete"`` (None/NaN when ``success``)
 ``failure_time_s``         float: time of failure, NaN when ``success``
-``peak_impact_force_n``    float: largest foot normal force [N]
+``failed_landing``         int: 1-based landing whose swing or following double support holds
+                           the failure; 0 if none does (success, a failure before the first
+                           lift-off or after the last landing, ``not_still``)
+``impact_peak_force_n``    float: largest landing-foot sensor normal force over a landing's
+                           impact window, [first contact, first contact + 30 ms] or to the
+                           planned touchdown if later; largest over landings [N]
+``impact_impulse_ns``      float: integral of that force over the window, largest over
+                           landings [N s]
+``impact_velocity_jump_mps`` float: landing sole's vertical velocity just before the first
+                           contact minus at the window's end, magnitude, largest over
+                           landings [m/s]
+``first_contact_time_error_s`` float: first contact minus planned touchdown (negative:
+                           early), the landing's of largest magnitude [s]
+``zmp_excursion_after_landing_m`` float: largest ZMP distance outside the support polygon in
+                           the 0.5 s after a first contact, largest over landings [m]
+``window_peak_force_n``    float: largest sensor normal force from 0.2 s before to 0.3 s
+                           after a planned touchdown, largest over landings; it spans the
+                           weight transfer (about the robot's weight on flat ground) [N]
 ``foot_placement_error_max_m`` float: largest landed-foot placement error [m]
 ``foot_z_error_m``         float: swing/landing foot height error [m]
 ``foot_z_vel_error_mps``   float: swing/landing foot vertical velocity error [m/s]
@@ -32,6 +49,10 @@ column                     meaning
 ``max_tilt_deg``           float, optional: largest tile tilt [deg]
 ``max_trunk_tilt_deg``     float, optional: largest trunk tilt of the rollout [deg]
 ========================== =====================================================================
+
+The impact columns are NaN for a rollout without any landing contact. Older results
+tables call ``window_peak_force_n`` ``peak_impact_force_n``; :func:`normalize_results`
+reads that name as an alias (:data:`LEGACY_COLUMNS`).
 
 Every rollout counts in ``n``; only rows with ``success`` true count in ``k`` (an
 ``"incomplete"`` rollout is a failure). Functions check the columns they use and raise
@@ -58,6 +79,7 @@ __all__ = [
     "CONTRACT_COLUMNS",
     "FAILURE_MODES",
     "HAC_TWIN",
+    "LEGACY_COLUMNS",
     "METRIC_COLUMNS",
     "NO_GAINS",
     "OPTIONAL_COLUMNS",
@@ -88,7 +110,12 @@ HAC_TWIN: dict[str, str] = {v: v.removesuffix("+HAC") for v in HAC_VARIANTS}
 FAILURE_MODES: tuple[str, ...] = ("nan", "fell", "tilt", "body_contact", "not_still", "incomplete")
 #: Per-rollout metrics summarised (median) in :func:`cell_table`.
 METRIC_COLUMNS: tuple[str, ...] = (
-    "peak_impact_force_n",
+    "impact_peak_force_n",
+    "impact_impulse_ns",
+    "impact_velocity_jump_mps",
+    "first_contact_time_error_s",
+    "zmp_excursion_after_landing_m",
+    "window_peak_force_n",
     "foot_placement_error_max_m",
     "foot_z_error_m",
     "foot_z_vel_error_mps",
@@ -108,9 +135,12 @@ CONTRACT_COLUMNS: tuple[str, ...] = (
     "success",
     "failure_mode",
     "failure_time_s",
+    "failed_landing",
     *METRIC_COLUMNS,
     "severity",
 )
+#: Column names of older results tables and the contract's name for what they hold.
+LEGACY_COLUMNS: dict[str, str] = {"peak_impact_force_n": "window_peak_force_n"}
 #: Optional columns of the contract.
 OPTIONAL_COLUMNS: tuple[str, ...] = (
     "max_height_m",
@@ -149,8 +179,9 @@ def validate_results(df: pd.DataFrame, *, strict: bool = True) -> pd.DataFrame:
     values and that ``failure_mode`` values are known.
     """
     cols = CONTRACT_COLUMNS if strict else ("experiment", "variant", "gains", "success")
-    require_columns(df, cols, "the results-table contract")
-    out = normalize_results(df)
+    named = _contract_names(df)
+    require_columns(named, cols, "the results-table contract")
+    out = normalize_results(named)
     if "failure_mode" in out.columns:
         modes = out["failure_mode"].dropna()
         unknown = sorted(set(modes.astype(str)) - set(FAILURE_MODES))
@@ -159,6 +190,15 @@ def validate_results(df: pd.DataFrame, *, strict: bool = True) -> pd.DataFrame:
                 f"unknown failure_mode value(s) {unknown}; expected one of {list(FAILURE_MODES)}"
             )
     return out
+
+
+def _contract_names(df):
+    """``df`` with each :data:`LEGACY_COLUMNS` column renamed where its new name is absent."""
+    if not isinstance(df, pd.DataFrame):
+        return df
+    cols = df.columns
+    renames = {o: n for o, n in LEGACY_COLUMNS.items() if o in cols and n not in cols}
+    return df.rename(columns=renames) if renames else df
 
 
 def _to_bool(s: pd.Series, name: str) -> pd.Series:
@@ -177,12 +217,14 @@ def _to_bool(s: pd.Series, name: str) -> pd.Series:
 
 
 def normalize_results(df: pd.DataFrame) -> pd.DataFrame:
-    """Return a copy with canonical dtypes: ``success`` bool, ids as str, ``gains`` filled.
+    """Return a copy with canonical names and dtypes: ``success`` bool, ids as str,
+    ``gains`` filled.
 
+    A column of :data:`LEGACY_COLUMNS` takes its contract name when that is absent.
     Missing ``gains`` (None/NaN/"") become :data:`NO_GAINS`; empty ``failure_mode``
     strings become None.
     """
-    out = df.copy()
+    out = _contract_names(df).copy()
     if "success" in out.columns:
         out["success"] = _to_bool(out["success"], "success")
     for c in ("experiment", "variant", "terrain_id"):

@@ -72,8 +72,10 @@ __all__ = [
 #: 3: the QP's factorizations by the Pallas kernel on a GPU (WBCConfig.qp_factor "auto";
 #: a CPU computes as in 2). 4: the job table's (and so the shards') gains are nine float
 #: columns and it has no terrain-overrides column, so shards of 3 do not fit.
-#: 5: the job table (and so the shards) has the column swing_bandwidth.
-ENGINE_VERSION = 5
+#: 5: the job table (and so the shards) has the column swing_bandwidth. 6: the results
+#: have the per-landing impact metrics (`sim.rollout.LandingTracker`), and the old window
+#: peak is named window_peak_force_n.
+ENGINE_VERSION = 6
 
 _FIELDS = (
     "name",

@@ -82,7 +82,7 @@ def fig5(out: Path, setup=None) -> Path:
         rows[f"{name}_foot_zvel_mps"] = vz
         rows[f"{name}_contact_force_n"] = fz
         ax[0].plot(t[sel], vz, label=f"{name}")
-        ax[1].plot(t[sel], fz, label=f"{name} (peak {res.peak_impact_force_n[i]:.0f} N)")
+        ax[1].plot(t[sel], fz, label=f"{name} (peak {res.impact_peak_force_n[i]:.0f} N)")
     for a in ax:
         a.axvline(td, color="k", ls=":", lw=0.8)
         a.legend()
@@ -143,7 +143,7 @@ def fig6(out: Path, setup=None) -> Path:
     pd.DataFrame(rows).to_csv(out / "fig6_gain_sets.csv", index=False)
     summary = res.assign(gains=list(sets))[
         ["gains", "success", "foot_z_error_m", "foot_z_vel_error_mps", "com_error_rms_m",
-         "zmp_error_rms_m", "peak_impact_force_n"]
+         "zmp_error_rms_m", "impact_peak_force_n"]
     ]  # fmt: skip
     summary.to_csv(out / "fig6_gain_sets_summary.csv", index=False)
     return path

@@ -49,7 +49,7 @@ ALONE_RTOL = 1e-2
 #: Metrics compared with the stored row (besides the verdict and failure mode).
 COMPARED = (
     "steps_completed",
-    "peak_impact_force_n",
+    "impact_peak_force_n",
     "foot_placement_error_max_m",
     "com_error_rms_m",
     "zmp_error_rms_m",

@@ -112,7 +112,7 @@ def simulate_mujoco(
     progress: optional callable(ticks_done, ticks_total).
     """
     d = rollout.initial_data(m_c, qpos0, qvel0)
-    mon = rollout.Monitor(w.idx, w.rcfg, w.swing_foot_id)
+    mon = rollout.Monitor(w.idx, w.rcfg, w.swing_foot_id, w.sp.dt)
     T = schedule.com_pos.shape[0]
     every = w.rcfg.log_every if w.rcfg.log_every > 0 else T
     dtype = jnp.result_type(float)

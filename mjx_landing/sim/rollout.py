@@ -25,6 +25,7 @@ import numpy as np
 from mujoco import mjx
 
 from mjx_landing.control import controller as ctl
+from mjx_landing.control import gait as gait_lib
 from mjx_landing.control import wbc
 from mjx_landing.plant.robot import RobotIndex, measure_mjx
 from mjx_landing.sim import progress
@@ -50,6 +51,13 @@ class RolloutConfig:
     max_tilt_deg: float = 30.0  # trunk tilt above which it fell
     still_speed: float = 0.1  # m/s CoM speed at the end under which it stands still
     max_qvel: float = 200.0  # |qvel| above which the state counts as diverged
+    # Impact of a landing (`LandingTracker`): its window runs from the first contact for
+    # this long or to the planned touchdown, whichever is later; the ZMP excursion is
+    # taken for `landing_zmp_window` after the first contact; a contact counts as the
+    # landing's from this swing phase on (earlier, the sensor sees the lift-off).
+    impact_window: float = 0.03  # s
+    landing_zmp_window: float = 0.5  # s
+    contact_search_phase: float = 0.5
     # Once per simulated second, hand time and failures to the host (sim.progress); off
     # only to measure what it costs (bench).
     progress: bool = True
@@ -79,6 +87,23 @@ def post_control(m: mjx.Model, d: mjx.Data) -> mjx.Data:
     raise NotImplementedError(f"integrator {m.opt.integrator} is not supported here")
 
 
+class Landings(NamedTuple):
+    """Impact accumulators of each landing (swing slot), and the landing being watched.
+
+    Ticks are control ticks since the start (float, exact below 2**24).
+    """
+
+    slot: jax.Array  # () int, the watched landing: the swing of the latest lift-off, -1 before
+    prev_vz: jax.Array  # () m/s the watched foot's sole z velocity at the previous tick
+    zmp_slot: jax.Array  # () int, the landing whose post-contact ZMP window runs, -1 none
+    contact_tick: jax.Array  # (S,) tick of the first contact, -1 while none
+    peak: jax.Array  # (S,) N largest sensor normal force in the impact window
+    impulse: jax.Array  # (S,) N s integral of that force over the window
+    vz_before: jax.Array  # (S,) m/s sole z velocity at the tick before the first contact
+    vz_end: jax.Array  # (S,) m/s sole z velocity at the window's last tick
+    zmp_excursion: jax.Array  # (S,) m largest ZMP distance outside the support polygon
+
+
 class Metrics(NamedTuple):
     """Per-rollout accumulators (no leading batch axis inside the scan)."""
 
@@ -91,7 +116,9 @@ class Metrics(NamedTuple):
     zmp_outside_max: jax.Array  # () m, largest distance outside the support polygon
     ticks: jax.Array  # () control ticks simulated before failing
     landing_pos: jax.Array  # (S, 3) m sole position at the end of each step's DS
-    peak_force: jax.Array  # (S,) N peak sensor normal force around each touchdown
+    # (S,) N largest sensor normal force from 0.2 s before to 0.3 s after each planned
+    # touchdown (the schedule's impact window; it spans the weight transfer)
+    window_peak_force: jax.Array
     slip_ref: jax.Array  # (S, 2) m sole xy shortly after each touchdown
     slip: jax.Array  # (S,) m sole xy drift from then until the foot lifts again
     foot_z_err: jax.Array  # (S,) m max |z_d* - z| of the landing foot in its impact window
@@ -99,6 +126,7 @@ class Metrics(NamedTuple):
     final_com_speed: jax.Array  # () m/s
     qp_failures: jax.Array  # () ticks whose QP returned non-finite values (torque held)
     max_tilt: jax.Array  # () rad largest trunk tilt (pelvis or torso) while alive
+    landings: Landings  # per-landing impact metrics from the first contact on
 
 
 class Log(NamedTuple):
@@ -147,6 +175,23 @@ def _support_distance(points: jax.Array, active: jax.Array, p: jax.Array) -> jax
     return jnp.max(jnp.where(hull, dp, 0.0)).clip(0.0)
 
 
+def init_landings(n_swings: int, dtype) -> Landings:
+    """Landings of a rollout before its first tick: no landing watched, no contact yet."""
+    zs = jnp.zeros((n_swings,), dtype)
+    none = jnp.asarray(-1, jnp.int32)
+    return Landings(
+        slot=none,
+        prev_vz=jnp.zeros((), dtype),
+        zmp_slot=none,
+        contact_tick=jnp.full((n_swings,), -1.0, dtype),
+        peak=zs,
+        impulse=zs,
+        vz_before=zs,
+        vz_end=zs,
+        zmp_excursion=zs,
+    )
+
+
 def init_metrics(n_swings: int, dtype) -> Metrics:
     z = jnp.zeros((), dtype)
     return Metrics(
@@ -159,7 +204,7 @@ def init_metrics(n_swings: int, dtype) -> Metrics:
         zmp_outside_max=z,
         ticks=z,
         landing_pos=jnp.zeros((n_swings, 3), dtype),
-        peak_force=jnp.zeros((n_swings,), dtype),
+        window_peak_force=jnp.zeros((n_swings,), dtype),
         slip_ref=jnp.zeros((n_swings, 2), dtype),
         slip=jnp.zeros((n_swings,), dtype),
         foot_z_err=jnp.zeros((n_swings,), dtype),
@@ -167,6 +212,7 @@ def init_metrics(n_swings: int, dtype) -> Metrics:
         final_com_speed=z,
         qp_failures=z,
         max_tilt=z,
+        landings=init_landings(n_swings, dtype),
     )
 
 
@@ -175,6 +221,79 @@ def _scatter(arr, slot, value):
     ok = slot >= 0
     i = jnp.maximum(slot, 0)
     return arr.at[i].set(jnp.where(ok, value, arr[i]))
+
+
+class LandingTracker:
+    """Impact metrics of each landing, from the landing foot's first contact (section V).
+
+    The planned impact window of `ctl.make_schedule` (0.2 s before to 0.3 s after the
+    planned touchdown) spans the weight transfer, so its peak is about the robot's
+    weight on every step. Here a landing's impact starts at its first contact: the
+    first tick after the first half of its swing (`RolloutConfig.contact_search_phase`;
+    earlier the sensor sees the lift-off) and before the next lift-off at which the
+    landing foot's sensor normal force exceeds `RolloutConfig.ft_threshold`. Its window
+    is [first contact, max(first contact + impact_window, planned touchdown)), so an
+    early contact's spike before the planned touchdown counts. Over the window: the
+    largest force, the impulse (rectangle rule over control ticks), and the sole's
+    vertical velocity at its last tick (the jump is the one at the tick before the
+    contact minus that). The ZMP excursion is the largest distance of the ZMP outside
+    the support polygon over [first contact, first contact + landing_zmp_window).
+
+    Pure JAX with fixed shapes: a few scalars per swing slot, written with `_scatter`.
+    """
+
+    def __init__(self, swing_foot_id, rcfg: RolloutConfig, dt: float):
+        ids = np.asarray(swing_foot_id, int)
+        self.foot = jnp.asarray(ids if ids.size else np.zeros(1, int))
+        self.threshold = float(rcfg.ft_threshold)
+        self.dt = float(dt)
+        self.impact_ticks = float(round(rcfg.impact_window / dt))
+        self.zmp_ticks = float(round(rcfg.landing_zmp_window / dt))
+        self.search_phase = float(rcfg.contact_search_phase)
+
+    def update(
+        self, lm: Landings, *, tick, ok, liftoff, swing_foot, swing_phase, force_z, sole_vz,
+        zmp_out,
+    ) -> Landings:  # fmt: skip
+        """Landings after one control tick.
+
+        tick: the tick's index; ok: the robot is alive and not failing now; liftoff (2,),
+        swing_foot, swing_phase: the schedule row's; force_z (2,): each foot's sensor
+        normal force (N); sole_vz (2,): each sole's z velocity (m/s); zmp_out: the ZMP's
+        distance outside the support polygon now (m, 0 without a measurable ZMP).
+        """
+        slot = lm.slot + jnp.any(liftoff).astype(lm.slot.dtype)
+        i = jnp.maximum(slot, 0)
+        k = self.foot[i]
+        fz, vz = force_z[k], sole_vz[k]
+        planned_swing = swing_foot == k
+        found = lm.contact_tick[i] >= 0
+        searching = (slot >= 0) & ~found & ~(planned_swing & (swing_phase < self.search_phase))
+        hit = ok & searching & (fz > self.threshold)
+        tc = jnp.where(hit, tick, lm.contact_tick[i])
+        in_window = ok & (slot >= 0) & (found | hit)
+        in_window = in_window & ((tick - tc < self.impact_ticks) | planned_swing)
+        w = jnp.where(in_window, slot, -1)
+        h = jnp.where(hit, slot, -1)
+        contact_tick = _scatter(lm.contact_tick, h, tick)
+        zmp_slot = jnp.where(hit, slot, lm.zmp_slot)
+        j = jnp.maximum(zmp_slot, 0)
+        in_zmp = ok & (zmp_slot >= 0) & (tick - contact_tick[j] < self.zmp_ticks)
+        return Landings(
+            slot=slot,
+            prev_vz=vz,
+            zmp_slot=zmp_slot,
+            contact_tick=contact_tick,
+            peak=_scatter(lm.peak, w, jnp.maximum(lm.peak[i], fz)),
+            impulse=_scatter(lm.impulse, w, lm.impulse[i] + fz * self.dt),
+            vz_before=_scatter(lm.vz_before, h, lm.prev_vz),
+            vz_end=_scatter(lm.vz_end, w, vz),
+            zmp_excursion=_scatter(
+                lm.zmp_excursion,
+                jnp.where(in_zmp, zmp_slot, -1),
+                jnp.maximum(lm.zmp_excursion[j], zmp_out),
+            ),
+        )
 
 
 def _tilt(rot):
@@ -204,12 +323,17 @@ class Monitor:
     (which calls it jitted once per tick) compute exactly the same numbers.
     """
 
-    def __init__(self, idx: RobotIndex, rcfg: RolloutConfig, swing_foot_id: np.ndarray):
+    def __init__(
+        self, idx: RobotIndex, rcfg: RolloutConfig, swing_foot_id: np.ndarray,
+        dt: float = gait_lib.GaitConfig.dt,
+    ):  # fmt: skip
+        """dt: the control period (s), `SwingParams.dt` of the walk."""
         self.idx, self.rcfg = idx, rcfg
         # A dummy slot keeps shapes non-empty for a plan without steps; it never fires.
         ids = np.asarray(swing_foot_id, int)
         self.swing_foot_id = jnp.asarray(ids if ids.size else np.zeros(1, int))
         self.n_slots = max(1, ids.size)
+        self.landings = LandingTracker(ids, rcfg, dt)
         self.min_h = rcfg.min_height_fraction * idx.pelvis_height_home
         self.max_tilt = float(np.deg2rad(rcfg.max_tilt_deg))
 
@@ -276,8 +400,8 @@ class Monitor:
             zmp_outside_max=jnp.maximum(met.zmp_outside_max, zw * out_d),
             ticks=met.ticks + aw,
             landing_pos=_scatter(met.landing_pos, land, rs.sole_pos[foot_of(land)]),
-            peak_force=_scatter(
-                met.peak_force, imp, jnp.maximum(met.peak_force[jnp.maximum(imp, 0)], fz)
+            window_peak_force=_scatter(
+                met.window_peak_force, imp, jnp.maximum(met.window_peak_force[i_imp], fz)
             ),
             slip_ref=slip_ref,
             slip=_scatter(met.slip, s1, drift),
@@ -289,6 +413,17 @@ class Monitor:
             qp_failures=met.qp_failures + aw * (~qp_ok).astype(dtype),
             # the tick that fails counts: a tilt failure's value is above the criterion
             max_tilt=jnp.where(alive, jnp.maximum(met.max_tilt, trunk_tilt(rs)), met.max_tilt),
+            landings=self.landings.update(
+                met.landings,
+                tick=met.ticks,
+                ok=ok,
+                liftoff=row.liftoff,
+                swing_foot=row.swing_foot,
+                swing_phase=row.swing_phase,
+                force_z=f[:, 2],
+                sole_vz=rs.sole_vel[:, 2],
+                zmp_out=zw * out_d,
+            ),
         )
         sample = Log(
             time=rs.time,
@@ -331,7 +466,7 @@ def make_tick(m: mjx.Model, w: Walker):  # noqa: D103
     The carry's data is split-stepped (`pre_control` done, as `split_initial` returns it)
     and comes with the contact list of the last physics step.
     """
-    mon = Monitor(w.idx, w.rcfg, w.swing_foot_id)
+    mon = Monitor(w.idx, w.rcfg, w.swing_foot_id, w.sp.dt)
 
     def tick(carry, row: ctl.Schedule):
         (d1, contact), st, met, vp = carry
@@ -418,7 +553,7 @@ def make_simulate(w: Walker):
     The log has one sample every `rcfg.log_every` control ticks; with log_every = 0 it
     holds only the last tick.
     """
-    mon = Monitor(w.idx, w.rcfg, w.swing_foot_id)
+    mon = Monitor(w.idx, w.rcfg, w.swing_foot_id, w.sp.dt)
 
     def simulate(m: mjx.Model, d0: mjx.Data, sched: ctl.Schedule, vp: ctl.VariantParams):
         T = sched.com_pos.shape[0]
@@ -475,6 +610,46 @@ def make_simulate(w: Walker):
     return simulate
 
 
+def _none_if_nan(x) -> float | None:
+    return None if not np.isfinite(x) else float(x)
+
+
+def landing_summary(met, plan, steps: int) -> dict:
+    """Per-landing impact metrics of one rollout (`LandingTracker`) and their worst case.
+
+    Lists hold one value per planned landing (None where the foot made no contact);
+    the per-rollout values are the largest over landings (the contact-time error of
+    largest magnitude, with its sign) and None without any contact. ``failed_landing``
+    (1-based) is the landing whose swing or following double support holds the
+    failure, the one after the ``steps`` completed ones; 0 without a failure in one.
+    """
+    lm = met.landings
+    n = plan.n_swings
+    dt = float(plan.config.dt)
+    hit = np.asarray(lm.contact_tick[:n]) >= 0
+    touchdown = np.round(np.asarray(plan.swing_end_time) / dt)
+    err = np.where(hit, (np.asarray(lm.contact_tick[:n]) - touchdown) * dt, np.nan)
+    per = {
+        "first_contact_time_error_s": err,
+        "impact_peak_force_n": np.where(hit, lm.peak[:n], np.nan),
+        "impact_impulse_ns": np.where(hit, lm.impulse[:n], np.nan),
+        "impact_velocity_jump_mps": np.where(hit, np.abs(lm.vz_before[:n] - lm.vz_end[:n]), np.nan),
+        "zmp_excursion_after_landing_m": np.where(hit, lm.zmp_excursion[:n], np.nan),
+    }
+    out = {"landings": {k: [_none_if_nan(x) for x in v] for k, v in per.items()}}
+    for k, v in per.items():
+        if not hit.any():
+            out[k] = None
+        elif k == "first_contact_time_error_s":
+            out[k] = float(v[hit][np.argmax(np.abs(v[hit]))])
+        else:
+            out[k] = float(v[hit].max())
+    t_fail = float(met.failure_time)
+    started = n > 0 and t_fail >= float(plan.swing_start_time[0])
+    out["failed_landing"] = steps + 1 if int(met.failure) and started and steps < n else 0
+    return out
+
+
 def summarize(met, plan, rcfg: RolloutConfig) -> dict:
     """Verdict and metrics of one rollout (numpy / Python values, JSON-ready).
 
@@ -506,7 +681,9 @@ def summarize(met, plan, rcfg: RolloutConfig) -> dict:
         "zmp_tracking_rms_m": float(np.sqrt(met.zmp_err_sq / zt)),
         "zmp_outside_support_ticks": int(met.zmp_outside),
         "zmp_outside_support_max_m": float(met.zmp_outside_max),
-        "peak_contact_force_n": [float(f) for f in met.peak_force[:n]],
+        # largest sensor force from 0.2 s before to 0.3 s after each planned touchdown
+        "window_peak_force_n": [float(f) for f in met.window_peak_force[:n]],
+        **landing_summary(met, plan, steps),
         "slip_max_m": float(met.slip[:n][done].max()) if done.any() else 0.0,
         "foot_z_error_m": float(met.foot_z_err[:n].max()) if n else 0.0,
         "foot_z_vel_error_mps": float(met.foot_zvel_err[:n].max()) if n else 0.0,

@@ -174,6 +174,21 @@ def auto_batch_size(device=None, *, cap: int = MAX_AUTO_BATCH) -> int:
     return int(min(cap, 2 ** (n.bit_length() - 1)))
 
 
+# Per-rollout impact columns (`rollout.landing_summary`): the worst landing's value,
+# NaN where no landing made contact.
+IMPACT_COLUMNS = (
+    "impact_peak_force_n",
+    "impact_impulse_ns",
+    "impact_velocity_jump_mps",
+    "first_contact_time_error_s",
+    "zmp_excursion_after_landing_m",
+)
+
+
+def _nan_if_none(x) -> float:
+    return np.nan if x is None else float(x)
+
+
 class ChunkRunner:
     """Callable jobs -> results for `campaign.run_sweep`, caching compiled programs.
 
@@ -400,7 +415,7 @@ class ChunkRunner:
         for i in range(n):
             mi = jax.tree_util.tree_map(lambda a, i=i: a[i], met)
             s = rollout.summarize(mi, c.setup.plan, c.setup.rcfg)
-            peak = s["peak_contact_force_n"]
+            window = s["window_peak_force_n"]
             rows.append(
                 {
                     "job": int(jobs.job.iloc[i]),
@@ -410,7 +425,9 @@ class ChunkRunner:
                         float(s["failure_time_s"]) if s["failure_time_s"] else np.nan
                     ),
                     "steps_completed": int(s["steps_completed"]),
-                    "peak_impact_force_n": float(max(peak)) if peak else np.nan,
+                    "failed_landing": int(s["failed_landing"]),
+                    **{k: _nan_if_none(s[k]) for k in IMPACT_COLUMNS},
+                    "window_peak_force_n": float(max(window)) if window else np.nan,
                     "foot_placement_error_max_m": s["foot_placement_error_max_m"],
                     "foot_z_error_m": s["foot_z_error_m"],
                     "foot_z_vel_error_mps": s["foot_z_vel_error_mps"],

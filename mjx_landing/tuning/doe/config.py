@@ -42,7 +42,7 @@ RESPONSES: tuple[str, ...] = (
     "foot_z_vel_error_mps",
     "com_error_rms_m",
     "zmp_error_rms_m",
-    "peak_impact_force_n",
+    "impact_peak_force_n",
 )
 #: Default weights of the scalarized objective.
 DEFAULT_WEIGHTS: dict[str, float] = {
@@ -50,7 +50,7 @@ DEFAULT_WEIGHTS: dict[str, float] = {
     "foot_z_vel_error_mps": 1.0,
     "com_error_rms_m": 1.0,
     "zmp_error_rms_m": 1.0,
-    "peak_impact_force_n": 0.5,
+    "impact_peak_force_n": 0.5,
 }
 #: Response-surface model kinds, richest first (``auto`` picks the first estimable one).
 MODEL_KINDS: tuple[str, ...] = ("quadratic", "pure-quadratic", "interaction", "linear")

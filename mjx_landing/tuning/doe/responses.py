@@ -31,7 +31,7 @@ _LABELS: dict[str, tuple[str, float]] = {
     "foot_z_vel_error_mps": ("foot z vel error [mm/s]", 1e3),
     "com_error_rms_m": ("CoM error RMS [mm]", 1e3),
     "zmp_error_rms_m": ("ZMP error RMS [mm]", 1e3),
-    "peak_impact_force_n": ("peak impact force [N]", 1.0),
+    "impact_peak_force_n": ("peak impact force [N]", 1.0),
 }
 
 

@@ -189,7 +189,7 @@ def _md_holdout(record: dict) -> list[str]:
             f"{100 * r['median_com_error_rms_m']:.2f} | "
             f"{100 * r['median_zmp_error_rms_m']:.2f} | "
             f"{100 * r['median_foot_z_error_m']:.2f} | "
-            f"{r['median_peak_impact_force_n']:.0f} |"
+            f"{r['median_impact_peak_force_n']:.0f} |"
         )
     lines.append("")
     for g, t in ho["mcnemar_vs_tuned"].items():

@@ -172,7 +172,7 @@ _ERROR_COLUMNS = [
     "com_error_rms_m",
     "zmp_error_rms_m",
     "foot_z_error_m",
-    "peak_impact_force_n",
+    "impact_peak_force_n",
     "slip_max_m",
 ]
 
