@@ -140,14 +140,12 @@ def test_landing_summary_worst_landing_and_failed_landing(traced):
 
 
 @pytest.fixture(scope="module")
-def flat_walk():
-    """A 1-step (+ closing step) FF walk on flat ground, as `test_walk.short_walk`."""
-    from mjx_landing.sim.walk import WalkSetup, run_mjx
-
-    rcfg = rollout.RolloutConfig(log_every=0, progress=False)
-    s = WalkSetup.create("FF", 1, t_init=0.6, t_final=0.8, rcfg=rcfg)
-    met, _, _ = run_mjx(s)
-    return s, rollout.summarize(met, s.plan, s.rcfg)
+def flat_walk(short_walk):
+    """The healthy rollout 0 of conftest's 1-step FF walk on flat ground (compiled once
+    for the whole run)."""
+    s, *_, met, _ = short_walk
+    m0 = jax.tree_util.tree_map(lambda a: np.asarray(a[0]), met)
+    return s, rollout.summarize(m0, s.plan, s.rcfg)
 
 
 def test_flat_walk_impact_is_far_below_the_weight(flat_walk):
