@@ -52,6 +52,7 @@ from mjx_landing.config.files import read_toml
 from mjx_landing.config.gains import GAIN_SETS, GainSet
 from mjx_landing.config.validate import is_int, is_name, is_number
 from mjx_landing.config.variants import MAX_HEEL_ANGLE_DEG, NO_GAINS, VARIANTS, parse_variant
+from mjx_landing.control.config import MAX_SWING_BANDWIDTH  # plain Python, no JAX
 from mjx_landing.errors import InvalidConfig
 
 __all__ = [
@@ -482,9 +483,6 @@ def _parse_angles(raw: list, src: str) -> tuple[float, ...]:
     if len(set(angles)) != len(angles):
         raise _fail(src, "field 'heel_angles_deg' lists an angle twice; list each once.")
     return angles
-
-
-from mjx_landing.control.config import MAX_SWING_BANDWIDTH  # noqa: E402  (no JAX)
 
 
 def _parse_bandwidths(raw: list, src: str) -> tuple[float, ...]:

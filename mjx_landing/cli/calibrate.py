@@ -103,14 +103,10 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         return common.fail(f"--threshold must be within 0..1, got {args.threshold}.")
     if args.seed < 0:
         return common.fail(f"--seed must be an integer >= 0, got {args.seed}.")
+    cluster = workers.Cluster(1, 0, None)
     try:
-        s = calibration_spec(args, args.terrains or 1)
-        sweep_cli.check_presets(s)
-        if args.terrains is None:
-            import jax
-
-            cpu = jax.default_backend() == "cpu"
-            s = calibration_spec(args, 8 if cpu else 200)
+        build = lambda n: calibration_spec(args, n)  # noqa: E731
+        s, _ = sweep_cli.spec_for_device(build, args.terrains, args, cluster, 8, 200)
     except MjxLandingError as e:
         return common.fail(str(e))
     factors = ", ".join(f"{b:g}" for b in s.swing_bandwidths)
@@ -119,6 +115,5 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         f"factors {factors} ({s.n_rollouts} rollouts)"
     )
     title = "Calibration of the swing-foot bandwidth (paper setup)"
-    return sweep_cli.run_sweep_command(
-        s, Path(args.out), args, title, workers.Cluster(1, 0, None), _writer(args.threshold)
-    )
+    return sweep_cli.run_sweep_command(s, Path(args.out), args, title, cluster,
+                                       _writer(args.threshold))  # fmt: skip

@@ -108,19 +108,14 @@ def cmd_margin(args: argparse.Namespace) -> int:
         return common.fail(f"--max-severity must be within (0, 10], got {args.max_severity}.")
     if args.seed < 0:
         return common.fail(f"--seed must be an integer >= 0, got {args.seed}.")
+    cluster = workers.Cluster(1, 0, None)
     try:
-        s = margin_spec(args, args.terrains or 1)
-        sweep_cli.check_presets(s)
-        if args.terrains is None:
-            import jax
-
-            s = margin_spec(args, 4 if jax.default_backend() == "cpu" else 200)
+        build = lambda n: margin_spec(args, n)  # noqa: E731
+        s, _ = sweep_cli.spec_for_device(build, args.terrains, args, cluster, 4, 200)
     except MjxLandingError as e:
         return common.fail(str(e))
     print(f"plan: {', '.join(s.variants)} on {s.experiments[0].terrain}, seed {s.seed}, "
           f"{s.terrains} terrains x severities "
           f"{', '.join(e.name[1:] for e in s.experiments)} ({s.n_rollouts} rollouts)")  # fmt: skip
     title = "Robustness margin: success against terrain severity"
-    return sweep_cli.run_sweep_command(
-        s, Path(args.out), args, title, workers.Cluster(1, 0, None), _write
-    )
+    return sweep_cli.run_sweep_command(s, Path(args.out), args, title, cluster, _write)

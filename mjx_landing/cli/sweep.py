@@ -21,6 +21,7 @@ __all__ = [
     "plan_line",
     "run_flags",
     "run_sweep_command",
+    "spec_for_device",
     "write_table2_report",
 ]
 
@@ -155,6 +156,28 @@ def plan_line(s, origins: dict[str, str]) -> str:
     )
 
 
+def spec_for_device(build, terrains, args, cluster, on_cpu: int, on_accelerator: int):
+    """``(build(n), origin)`` with n = ``terrains``, or, where it is None, the device's
+    default: ``build(1)`` is checked first (the presets too, and that --out can be
+    written), so that no bad input waits for JAX to start. ``origin`` says where n came
+    from (None: given)."""
+    s = build(terrains or 1)
+    check_presets(s)
+    if terrains is not None:
+        return s, None
+    if not args.dry_run:  # a folder that cannot be written is said before JAX
+        from mjx_landing.campaign import lock
+
+        with lock.hold(Path(args.out), cluster.process_id, cluster.num_processes):
+            pass
+    common.start_cluster(cluster, args)  # before JAX picks its backend
+    import jax
+
+    cpu = jax.default_backend() == "cpu"
+    n = on_cpu if cpu else on_accelerator
+    return build(n), f"default on {'a CPU' if cpu else 'an accelerator'}"
+
+
 def check_presets(spec) -> None:
     """Every terrain preset of the sweep with its overrides, as the run will build them:
     `InvalidConfig` naming the experiment (no JAX, no MuJoCo)."""
@@ -213,7 +236,7 @@ def run_sweep_command(
     """Run or resume a sweep for a command (this worker's chunks), then write the results
     and, with ``writer`` (default `write_table2_report`), the report: process 0, or the
     last independent worker."""
-    return _run(spec, out, args, title, cluster, writer or write_table2_report)
+    return _run(spec, out, args, title, cluster, writer)
 
 
 def _run(spec, out: Path, args: argparse.Namespace, title: str, cluster, writer=None) -> int:
@@ -379,11 +402,8 @@ def cmd_table2(args: argparse.Namespace) -> int:
             overrides["seed"], flags["seed"] = args.seed, "--seed"
         elif args.config is None:
             overrides["seed"], flags["seed"] = 0, "default"
-        # Without --terrains or --config the count depends on the device: everything is
-        # checked with one terrain first, so that no bad input waits for JAX to start.
-        device_terrains = args.terrains is None and args.config is None
-        if args.terrains is not None or device_terrains:
-            overrides["terrains"], flags["terrains"] = args.terrains or 1, "--terrains"
+        if args.terrains is not None:
+            overrides["terrains"], flags["terrains"] = args.terrains, "--terrains"
         if args.gains is not None:
             # a preset stays a name; a file's set is inline, named after the file's stem
             overrides["gains"] = [gain_set_arg(args.gains).to_spec()]
@@ -398,24 +418,18 @@ def cmd_table2(args: argparse.Namespace) -> int:
             flags["physics"] = "--physics"
         config = args.config or "table2"
         common.setup_overrides(args, config, overrides, flags)
-        s = spec.load_sweep(config, overrides=overrides)
-        check_presets(s)
-        if device_terrains:
-            if not args.dry_run:  # a folder that cannot be written is said before JAX
-                from mjx_landing.campaign import lock
 
-                with lock.hold(Path(args.out), cluster.process_id, cluster.num_processes):
-                    pass
-            common.start_cluster(cluster, args)  # before JAX picks its backend
-            import jax
+        def build(n):
+            return spec.load_sweep(config, overrides={**overrides, "terrains": n})
 
+        if args.terrains is None and args.config is None:
             # The same command scales up where there is an accelerator. On a 2-core CPU
             # one terrain per experiment (8 rollouts) takes about 4.5 minutes, most of it
             # compiling; 16 take about an hour.
-            cpu = jax.default_backend() == "cpu"
-            overrides["terrains"] = 1 if cpu else 1000
-            flags["terrains"] = f"default on {'a CPU' if cpu else 'an accelerator'}"
+            s, flags["terrains"] = spec_for_device(build, None, args, cluster, 1, 1000)
+        else:
             s = spec.load_sweep(config, overrides=overrides)
+            check_presets(s)
     except MjxLandingError as e:
         return common.fail(str(e))
     print(plan_line(s, spec.field_origins(config, flags)))
