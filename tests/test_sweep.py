@@ -20,7 +20,7 @@ from mjx_landing.campaign import settings
 from mjx_landing.campaign import spec as spec_lib
 from mjx_landing.config import paths
 from mjx_landing.config.gains import GAIN_COLUMNS, GainSet
-from mjx_landing.config.variants import VARIANTS
+from mjx_landing.config.variants import TABLE2_VARIANTS
 from mjx_landing.errors import InvalidConfig
 
 VARIANT_INDEX = {"FF": 0, "HS": 1, "FF+HAC": 2, "HS+HAC": 3}
@@ -594,7 +594,7 @@ def test_committed_table2_sweep():
     s = campaign.load_sweep("table2")
     assert s == campaign.load_sweep(Path(paths.sweeps_dir()) / "table2.toml")
     assert [e.name for e in s.experiments] == ["exp1", "exp2"]
-    assert s.variants == VARIANTS and [g.name for g in s.gains] == ["proposed"]
+    assert s.variants == TABLE2_VARIANTS and [g.name for g in s.gains] == ["proposed"]
     assert (s.terrains, s.seed, s.steps, s.heel_angles_deg) == (16, 0, 10, (5.0,))
     jobs = campaign.expand(s)
     assert len(jobs) == 2 * 16 * 4

@@ -51,6 +51,7 @@ import pandas as pd  # noqa: E402
 from mjx_landing.analysis import stats  # noqa: E402
 from mjx_landing.analysis.report import markdown_table  # noqa: E402
 from mjx_landing.config import files  # noqa: E402
+from mjx_landing.config.variants import VARIANTS, standard_pairs  # noqa: E402
 from mjx_landing.errors import InvalidConfig  # noqa: E402
 
 __all__ = [
@@ -464,7 +465,8 @@ def margin_table(
     ``df``: rollout rows (see the module docstring). ``n_boot`` bootstrap replicates, each
     drawing the terrains (``trial`` values) with replacement, the same draw for every
     variant; ``seed`` fixes the draws. ``pairs``: ``(a, b)`` variant pairs to compare
-    (default: every pair, the later variant of the Table II order as ``a``).
+    (default: every pair, the later variant of the Table II order as ``a``; with more
+    than four variants, all of them named in `config.variants`, its `standard_pairs`).
     ``alpha``: the intervals are ``1 - alpha`` percentile intervals. ``method``: see
     :func:`fit_s50`, used for the estimate and every replicate.
 
@@ -487,6 +489,8 @@ def margin_table(
     _check_method(method)
     d = _check(df)
     variants = _variants(d)
+    if pairs is None and len(variants) > 4 and set(variants) <= set(VARIANTS):
+        pairs = standard_pairs(variants)  # the ablations: not all of their many pairs
     if pairs is None:
         pairs = [(b, a) for a, b in combinations(variants, 2)]
     for a, b in pairs:

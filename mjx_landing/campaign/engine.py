@@ -29,6 +29,7 @@ from mjx_landing.campaign import lock, store
 from mjx_landing.campaign.jobs import check_chunk_size, check_worker, expand, worker_chunks
 from mjx_landing.campaign.provenance import code_version, environment_meta, git_commit
 from mjx_landing.campaign.spec import ENGINE_VERSION, SweepSpec
+from mjx_landing.config.variants import parse_variant
 from mjx_landing.errors import MjxLandingError, is_out_of_memory
 
 __all__ = ["ChunkResultError", "finalize", "plan_lines", "run_chunks", "run_sweep"]
@@ -66,23 +67,26 @@ def plan_lines(
     left at ``seconds_per_rollout`` (unknown without it)."""
     nh = len(spec.heel_angles_deg)
     ng = len(spec.gains)
-    per = {
-        "FF": "1",
-        "HS": f"{nh} heel angle(s)",
-        "FF+HAC": f"{ng} gain set(s)",
-        "HS+HAC": f"{ng} gain set(s) x {nh} heel angle(s)",
-    }
+
+    def per(name: str) -> str:
+        v = parse_variant(name)
+        parts = [f"{ng} gain set(s)"] * v.hac + [f"{nh} heel angle(s)"] * (v.style == "HS")
+        return " x ".join(parts) or "1"
+
     k = len(spec.configs())
     n = len(jobs)
     lines = [
         f"sweep {spec.name!r}: {n} rollouts in {n_chunks} chunk(s) of up to {chunk_size}",
         f"  {len(spec.experiments)} experiment(s) ({', '.join(e.name for e in spec.experiments)})"
         f" x {spec.terrains} terrain(s) x {k} rollout(s) per terrain",
-        "  per terrain: " + " + ".join(f"{v} {per[v]}" for v in spec.variants) + f" = {k}",
+        "  per terrain: " + " + ".join(f"{v} {per(v)}" for v in spec.variants) + f" = {k}",
         f"  gains: {', '.join(g.name for g in spec.gains)}; heel angles [deg]: "
         f"{', '.join(f'{a:g}' for a in spec.heel_angles_deg)}; steps: {spec.steps}; "
         f"seed: {spec.seed}",
     ]
+    if spec.perturbations:
+        names = ", ".join(p.name for p in spec.perturbations)
+        lines.append(f"  each under {len(spec.perturbations)} perturbation(s): {names}")
     if done_rows:
         lines.append(f"  already done: {done_rows} rollouts (resumed), {n - done_rows} to run")
     remaining = n - done_rows

@@ -23,6 +23,11 @@ integration measured 2000 N impact peaks against 600 N without HAC
 
 {C} is the foot's heading at contact with a vertical z axis; tiles tilt by at most a few
 degrees, and the roll/pitch admittance takes up the rest.
+
+`HACFlags` switch the parts off one at a time for the ablation variants of
+`config.variants.ABLATIONS`: the admittance, the reset, the hold; {C} along the ground
+normal the sole's contacts report; eq. (13) on the measured pose error. `update` with the
+full HAC's flags computes what it computes without them, bit for bit.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from mjx_landing.config.gains import GAIN_SETS, HACGains, make_gains  # noqa: F401  (re-exported)
 
@@ -43,7 +49,33 @@ class HACState(NamedTuple):
     e_dot: jax.Array  # (2, 3)
     e_ddot: jax.Array  # (2, 3)
     contact_pos: jax.Array  # (2, 3) m sole centre at contact (slip reset)
-    contact_yaw: jax.Array  # (2,) rad foot heading at contact; {C} = R_z(yaw)
+    contact_yaw: jax.Array  # (2,) rad foot heading at contact
+    contact_frame: jax.Array  # (2, 3, 3) {C}: R_z(yaw), or tilted onto the ground normal
+
+
+class HACFlags(NamedTuple):
+    """Which parts of HAC run (1.0 on, 0.0 off; per rollout): `config.variants.HACParts`."""
+
+    admittance: jax.Array | float = 1.0
+    reset: jax.Array | float = 1.0
+    hold: jax.Array | float = 1.0
+    tilt: jax.Array | float = 0.0
+    measured: jax.Array | float = 0.0
+
+
+def flags_of(parts) -> HACFlags:
+    """`HACFlags` (numpy float64) of a `config.variants.HACParts`."""
+    return HACFlags(*(np.float64(bool(x)) for x in parts))
+
+
+class Desired(NamedTuple):
+    """The swing-foot reference of (4) before HAC, per foot: what eq. (13) on the measured
+    pose error compares the foot against."""
+
+    pos: jax.Array  # (2, 3) m
+    vel: jax.Array  # (2, 3) m/s
+    rot: jax.Array  # (2, 3, 3)
+    angvel: jax.Array  # (2, 3) rad/s
 
 
 def init_state(dtype=jnp.float32) -> HACState:
@@ -55,6 +87,7 @@ def init_state(dtype=jnp.float32) -> HACState:
         e_ddot=z3,
         contact_pos=z3,
         contact_yaw=jnp.zeros((2,), dtype),
+        contact_frame=jnp.broadcast_to(jnp.eye(3, dtype=dtype), (2, 3, 3)),
     )
 
 
@@ -72,6 +105,36 @@ def _exp_so3(w):
     return jnp.eye(3, dtype=w.dtype) + jnp.sin(th) * K + (1 - jnp.cos(th)) * (K @ K)
 
 
+def _log_so3(R):
+    """Rotation vector of a rotation matrix (inverse of `_exp_so3`), for angles < pi."""
+    c = jnp.clip((jnp.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    th = jnp.arccos(c)
+    v = jnp.stack([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = jnp.sin(th)
+    scale = jnp.where(s > 1e-6, th / jnp.where(s > 1e-6, 2.0 * s, 1.0), 0.5)
+    return scale * v
+
+
+def tilt_to(normal):
+    """The smallest rotation taking the world z axis onto a unit `normal` (3,)."""
+    w = jnp.cross(jnp.array([0.0, 0.0, 1.0], normal.dtype), normal)  # |w| = sin(angle)
+    sn = jnp.sqrt(w @ w)
+    angle = jnp.arctan2(sn, normal[2])
+    return _exp_so3(w * jnp.where(sn > 1e-9, angle / jnp.where(sn > 1e-9, sn, 1.0), 0.0))
+
+
+def measured_error(Rc, sole_pos, sole_rot, sole_vel, desired: Desired, k: int):
+    """Eq. (13)'s e = s - s_d and its rate on the landing axes (z, roll, pitch in {C})
+    of foot k, from the measured sole pose and the reference before HAC."""
+    dp = Rc.T @ (sole_pos - desired.pos[k])
+    dv = Rc.T @ (sole_vel[:3] - desired.vel[k])
+    w_err = _log_so3(sole_rot @ desired.rot[k].T)  # world frame
+    dw = sole_vel[3:] - desired.angvel[k]
+    e = jnp.concatenate([dp[2:], Rc[:, :2].T @ w_err])
+    ed = jnp.concatenate([dv[2:], Rc[:, :2].T @ dw])
+    return e, ed
+
+
 def update(
     gains: HACGains,
     st: HACState,
@@ -85,6 +148,10 @@ def update(
     force: jax.Array,
     moment: jax.Array,
     dt: float,
+    flags: HACFlags | None = None,
+    ground_normal: jax.Array | None = None,
+    sole_vel: jax.Array | None = None,
+    desired: Desired | None = None,
 ) -> HACState:
     """Advance the admittance (13) by one control period.
 
@@ -93,7 +160,12 @@ def update(
     keep the adjustment without integrating (the planned heel roll; None = never);
     reset (2,) bool: lift-off, state re-initialized. force, moment (2, 3): ground
     reaction on each foot in world frame, the moment about the sole centre.
+
+    flags: the parts that run (None: the full HAC). ground_normal (2, 3): the normal the
+    sole's contacts report, for flags.tilt; sole_vel (2, 6) and desired: the measured
+    sole velocity and the reference before HAC, for flags.measured.
     """
+    fl = HACFlags() if flags is None else flags
     dtype = st.e.dtype
     yaw = jnp.arctan2(sole_rot[:, 1, 0], sole_rot[:, 0, 0])
     start = window & contact & ~st.active
@@ -101,14 +173,27 @@ def update(
     contact_pos = jnp.where(start[:, None], sole_pos, st.contact_pos)
     contact_yaw = jnp.where(start, yaw, st.contact_yaw)
     Rc = jax.vmap(rot_z)(contact_yaw)  # (2, 3, 3)
+    if ground_normal is not None:
+        tilted = jnp.einsum("kij,kjl->kil", jax.vmap(tilt_to)(ground_normal), Rc)
+        new_frame = jnp.where(jnp.asarray(fl.tilt) > 0.5, tilted, Rc)
+        Rc = jnp.where(start[:, None, None], new_frame, st.contact_frame)
     f_c = jnp.einsum("kji,kj->ki", Rc, force)
     m_c = jnp.einsum("kji,kj->ki", Rc, moment)
     lam = jnp.stack([f_c[:, 2], m_c[:, 0], m_c[:, 1]], axis=1)  # P_l^T lambda_C
-    e_ddot = (lam - gains.b * st.e_dot - gains.k * st.e) / gains.m  # eq. (13)
-    integrate = active if hold is None else active & ~hold
+    e_src, ed_src = st.e, st.e_dot
+    if desired is not None:
+        errs = [measured_error(Rc[k], sole_pos[k], sole_rot[k], sole_vel[k], desired, k)
+                for k in range(2)]  # fmt: skip
+        e_m, ed_m = (jnp.stack([x[i] for x in errs]) for i in (0, 1))
+        meas = jnp.asarray(fl.measured) > 0.5
+        e_src = jnp.where(meas, e_m.astype(dtype), e_src)
+        ed_src = jnp.where(meas, ed_m.astype(dtype), ed_src)
+    e_ddot = (lam - gains.b * ed_src - gains.k * e_src) / gains.m  # eq. (13)
+    holding = jnp.zeros_like(active) if hold is None else hold & (jnp.asarray(fl.hold) > 0.5)
+    integrate = active & ~holding & (jnp.asarray(fl.admittance) > 0.5)
     e_ddot = jnp.where(integrate[:, None], e_ddot, 0.0)
-    e_dot = jnp.where(integrate[:, None], st.e_dot + dt * e_ddot, 0.0)
-    e = st.e + dt * e_dot
+    e_dot = jnp.where(integrate[:, None], ed_src + dt * e_ddot, 0.0)
+    e = jnp.where(integrate[:, None], e_src + dt * e_dot, st.e)
     keep = (active & ~reset)[:, None]
     zero = jnp.zeros_like(e)
     return HACState(
@@ -118,12 +203,17 @@ def update(
         e_ddot=jnp.where(keep, e_ddot, zero).astype(dtype),
         contact_pos=contact_pos.astype(dtype),
         contact_yaw=contact_yaw.astype(dtype),
+        contact_frame=Rc.astype(dtype),
     )
 
 
-def modify_reference(st: HACState, k: int, pos, vel, acc, rot, angvel, angacc):
-    """x_d* = x_d + x_l + x_s (eq. 11) for foot k; unchanged where HAC is inactive."""
-    Rc = rot_z(st.contact_yaw[k])
+def modify_reference(st: HACState, k: int, pos, vel, acc, rot, angvel, angacc, reset=1.0):
+    """x_d* = x_d + x_l + x_s (eq. 11) for foot k; unchanged where HAC is inactive.
+
+    reset (per rollout, 1.0 on): the slip axes reset to the pose at contact; off, they
+    keep the original reference and only the admittance's x_l is added.
+    """
+    Rc = st.contact_frame[k]
     e, ed, edd = st.e[k], st.e_dot[k], st.e_ddot[k]
     # Translation in {C}: slip axes reset to the contact point with zero rates,
     # z = original + admittance adjustment.
@@ -141,13 +231,20 @@ def modify_reference(st: HACState, k: int, pos, vel, acc, rot, angvel, angacc):
     flat = jnp.array([1.0, 1.0, 0.0], pos.dtype)
     angvel_s = angvel * flat + Rc[:, :2] @ ed[1:]
     angacc_s = angacc * flat + Rc[:, :2] @ edd[1:]
+    # Without the reset: the original reference plus the admittance's adjustment only.
+    no_reset = (
+        pos + Rc[:, 2] * e[0],
+        vel + Rc[:, 2] * ed[0],
+        acc + Rc[:, 2] * edd[0],
+        _exp_so3(w_adj) @ rot,
+        angvel + Rc[:, :2] @ ed[1:],
+        angacc + Rc[:, :2] @ edd[1:],
+    )
+    with_reset = (pos_s, vel_s, acc_s, rot_s, angvel_s, angacc_s)
+    on_reset = jnp.asarray(reset) > 0.5
     on = st.active[k]
-    pick = lambda a, b: jnp.where(on, a, b)  # noqa: E731
-    return (
-        pick(pos_s, pos),
-        pick(vel_s, vel),
-        pick(acc_s, acc),
-        pick(rot_s, rot),
-        pick(angvel_s, angvel),
-        pick(angacc_s, angacc),
+    original = (pos, vel, acc, rot, angvel, angacc)
+    return tuple(
+        jnp.where(on, jnp.where(on_reset, a, b), c)
+        for a, b, c in zip(with_reset, no_reset, original, strict=True)
     )

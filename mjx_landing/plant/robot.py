@@ -221,6 +221,9 @@ class RobotState(NamedTuple):
     # the support polygon's vertices. Not the sphere bottom along the sole normal, which
     # is r sin(pitch) off the real contact point when the sole is pitched (heel roll).
     corner_contact_pos: jax.Array
+    # (2, 3) unit ground normal under each foot: the mean normal of its sole spheres'
+    # contacts, pointing up ((0, 0, 1) with none), the tile normal a tactile sole senses.
+    ground_normal: jax.Array
     foot_com: jax.Array  # (2, 3) m, centre of mass of each foot body (below the sensor)
     # (2, 3) m/s^2, world frame: acceleration minus gravity of each foot's centre of mass
     # (what an accelerometer there reads), and (2, 3) N m, the rate of the foot's angular
@@ -245,9 +248,21 @@ def _point_jac_dot(m: mjx.Model, d: mjx.Data, point: jax.Array, body: int):
 CORNER_CONTACT_DIST = 0.0
 
 
+def _ground_normal(hit, normals, xp):
+    """(2, 3) mean contact normal per foot, flipped to point up (a contact's normal runs
+    from geom1 to geom2, so its sign depends on the pair's order); (0, 0, 1) where the
+    foot touches nothing. hit (8, ncon) bool, normals (ncon, 3)."""
+    up = normals * xp.where(normals[:, 2:3] < 0, -1.0, 1.0)
+    per_foot = hit.reshape(2, -1, hit.shape[-1]).any(axis=1)  # (2, ncon)
+    s = (per_foot[..., None] * up[None]).sum(axis=1)
+    norm = xp.sqrt((s * s).sum(axis=1, keepdims=True))
+    z = xp.zeros_like(s) + xp.asarray([0.0, 0.0, 1.0], dtype=s.dtype)
+    return xp.where(norm > 1e-9, s / xp.where(norm > 1e-9, norm, 1.0), z)
+
+
 def corner_contact_mjx(idx: RobotIndex, c, corner_pos: jax.Array):
-    """((2, 4) bool, (2, 4, 3) contact points) of the sole spheres in the contact list `c`
-    (an MJX data's ``_impl.contact``).
+    """((2, 4) bool, (2, 4, 3) contact points, (2, 3) ground normals) of the sole spheres
+    in the contact list `c` (an MJX data's ``_impl.contact``).
 
     Given the contacts a physics step used, it gives the ones its force/torque readings
     saw (see `rollout.make_tick`). `corner_pos` stands in for the point of a sphere that
@@ -261,7 +276,8 @@ def corner_contact_mjx(idx: RobotIndex, c, corner_pos: jax.Array):
     fallback = corner_pos.reshape(-1, 3)
     pos = jnp.where((n > 0)[:, None], mean, fallback)
     shape = idx.corner_geom.shape
-    return (n > 0).reshape(shape), pos.reshape(shape + (3,))
+    normal = _ground_normal(hit, c.frame[:, 0, :], jnp)
+    return (n > 0).reshape(shape), pos.reshape(shape + (3,)), normal
 
 
 def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex, contact=None) -> RobotState:
@@ -310,7 +326,7 @@ def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex, contact=None) -> Rob
     sd = d.sensordata
     fa, ta = idx.ft_force_adr, idx.ft_torque_adr
     foot_acc, foot_ldot = _foot_dynamics_mjx(m, d, idx)
-    corner_contact, corner_contact_pos = corner_contact_mjx(
+    corner_contact, corner_contact_pos, ground_normal = corner_contact_mjx(
         idx, d._impl.contact if contact is None else contact, jnp.stack(corners)
     )
     return RobotState(
@@ -340,6 +356,7 @@ def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex, contact=None) -> Rob
         floor_contact=_floor_contact(idx, d.geom_xpos, d.geom_xmat),
         corner_contact=corner_contact,
         corner_contact_pos=corner_contact_pos,
+        ground_normal=ground_normal,
         foot_com=d.xipos[jnp.array(idx.foot_body)],
         foot_acc=foot_acc,
         foot_angmom_rate=foot_ldot,
@@ -409,7 +426,9 @@ def measure_mujoco(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> Robo
     trunk_jac = np.stack(tj)
     sd = d.sensordata
     floor_contact = bool(_floor_contact(idx, d.geom_xpos, d.geom_xmat))
-    corner_contact, corner_contact_pos = corner_contact_mujoco(idx, d, np.stack(corners))
+    corner_contact, corner_contact_pos, ground_normal = corner_contact_mujoco(
+        idx, d, np.stack(corners)
+    )
     foot_dyn = np.stack([_foot_dynamics_mujoco(m, d, b) for b in idx.foot_body])
     return RobotState(
         time=np.float64(d.time),
@@ -438,6 +457,7 @@ def measure_mujoco(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> Robo
         floor_contact=np.bool_(floor_contact),
         corner_contact=corner_contact,
         corner_contact_pos=corner_contact_pos,
+        ground_normal=ground_normal,
         foot_com=d.xipos[list(idx.foot_body)].copy(),
         foot_acc=foot_dyn[:, 0],
         foot_angmom_rate=foot_dyn[:, 1],
@@ -456,7 +476,8 @@ def corner_contact_mujoco(idx: RobotIndex, d: mujoco.MjData, corner_pos: np.ndar
     mean = (hit[..., None] * pts[None]).sum(axis=1) / np.maximum(k, 1)[:, None]
     pos = np.where((k > 0)[:, None], mean, corner_pos.reshape(-1, 3))
     shape = idx.corner_geom.shape
-    return (k > 0).reshape(shape), pos.reshape(shape + (3,))
+    normal = _ground_normal(hit, con.frame[:n, :3].reshape(n, 3), np)
+    return (k > 0).reshape(shape), pos.reshape(shape + (3,)), normal
 
 
 def _foot_dynamics_mujoco(m: mujoco.MjModel, d: mujoco.MjData, body: int) -> np.ndarray:

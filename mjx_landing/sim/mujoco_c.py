@@ -89,11 +89,11 @@ def _tick_functions(w: rollout.Walker, vp: ctl.VariantParams, mon: rollout.Monit
 def _step1_and_measure(m_c: mujoco.MjModel, d: mujoco.MjData, w: rollout.Walker):
     """`mj_step1`, then the robot state the controller sees, with the last step's
     contacts (what the sensors saw), as in `rollout.make_tick`."""
-    cc, cp = corner_contact_mujoco(w.idx, d, np.zeros(w.idx.corner_geom.shape + (3,)))
+    cc, cp, cn = corner_contact_mujoco(w.idx, d, np.zeros(w.idx.corner_geom.shape + (3,)))
     mujoco.mj_step1(m_c, d)
     rs = measure_mujoco(m_c, d, w.idx)
     cp = np.where(cc[..., None], cp, rs.corner_pos)
-    return rs._replace(corner_contact=cc, corner_contact_pos=cp)
+    return rs._replace(corner_contact=cc, corner_contact_pos=cp, ground_normal=cn)
 
 
 def simulate_mujoco(
