@@ -33,6 +33,8 @@ import pandas as pd  # noqa: E402
 from mjx_landing.analysis import html, severity, stats  # noqa: E402
 from mjx_landing.config import files  # noqa: E402
 from mjx_landing.config import gains as gains_lib  # noqa: E402
+from mjx_landing.config.perturbations import NOMINAL as NOMINAL_PERTURBATION  # noqa: E402
+from mjx_landing.config.variants import TABLE2_VARIANTS  # noqa: E402
 
 __all__ = [
     "DEFAULT_TITLE",
@@ -165,7 +167,7 @@ def _comparison_md(comp: pd.DataFrame) -> str:
 def _paper_md(method: str = "wilson", alpha: float = 0.05) -> str:
     exps = list(PAPER_TABLE2_PERCENT)
     rows = []
-    for v in stats.VARIANT_ORDER:
+    for v in TABLE2_VARIANTS:
         row = {"variant": v}
         for e in exps:
             pct = PAPER_TABLE2_PERCENT[e][v]
@@ -318,11 +320,15 @@ def write_table2(
     values come from the results themselves. A ``max_trunk_tilt_deg`` column adds
     ``tilt_vs_severity.png`` (the criterion line from ``success_criteria_tilt_deg`` in
     ``settings``, if given). ``margin``: a margin run's folder (``margin.csv`` of
-    `analysis.margin`): its s50 per variant stands beside the cells. Returns the paths.
+    `analysis.margin`): its s50 per variant stands beside the cells. The results of a
+    perturbed sweep (a ``perturbation`` column) give the cells from the nominal rows
+    (`analysis.sensitivity` reports the rest). Returns the paths.
     """
     stats.require_columns(
         df, ["experiment", "variant", "gains", "success", "terrain_id"], "write_table2"
     )
+    if "perturbation" in df.columns:  # a perturbed sweep: the cells are the nominal's
+        df = df[df["perturbation"] == NOMINAL_PERTURBATION]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = ReportPaths(*(out / _FILES[k] for k in ("csv", "md", "png", "html")))

@@ -24,6 +24,7 @@ import pandas as pd
 
 from mjx_landing.campaign.spec import SweepSpec
 from mjx_landing.config.gains import GAIN_COLUMNS, GAIN_KEYS, GainSet
+from mjx_landing.config.perturbations import COLUMNS as PERTURBATION_COLUMNS
 from mjx_landing.config.validate import is_int
 from mjx_landing.config.variants import NO_GAINS
 from mjx_landing.errors import InvalidConfig
@@ -86,11 +87,15 @@ def expand(spec: SweepSpec, chunk_size: int | None = None) -> pd.DataFrame:
     ``chunk`` column. The gain columns (`config.gains.GAIN_COLUMNS`, ``gains_m1`` ..
     ``gains_k3``) hold the +HAC rows' gains as float64, NaN for the other rows;
     ``terrain_id`` is ``"{seed}:{experiment}:{trial}"``, shared by every variant of a trial.
+    A sweep with ``perturbations`` adds `config.perturbations.COLUMNS` after them.
     """
     c = check_chunk_size(spec.chunk_size if chunk_size is None else chunk_size)
     configs = spec.configs()
     block = max(1, c // len(configs))
     cols: dict[str, list] = {k: [] for k in JOB_COLUMNS if k != "job"}
+    perturbed = bool(spec.perturbations)
+    if perturbed:  # only then: the job table of an unperturbed sweep is as it always was
+        cols |= {k: [] for k in PERTURBATION_COLUMNS}
     chunk0 = 0
     for exp in spec.experiments:
         n_rows = 0
@@ -114,6 +119,9 @@ def expand(spec: SweepSpec, chunk_size: int | None = None) -> pd.DataFrame:
                         cols[col].append(flat[key])
                     cols["heel_angle_deg"].append(cfg["heel_angle_deg"])
                     cols["swing_bandwidth"].append(cfg["swing_bandwidth"])
+                    if perturbed:
+                        for k, x in cfg["perturbation"].row().items():
+                            cols[k].append(x)
                     cols["trial"].append(t)
                     cols["seed"].append(spec.seed)
                     cols["steps"].append(spec.steps)
@@ -127,7 +135,10 @@ def expand(spec: SweepSpec, chunk_size: int | None = None) -> pd.DataFrame:
     df["hac"] = df["hac"].astype(bool)
     for k in ("heel_angle_deg", "swing_bandwidth", *GAIN_COLUMNS):
         df[k] = df[k].astype(np.float64)
-    return df[list(JOB_COLUMNS)]
+    extra = list(PERTURBATION_COLUMNS) if perturbed else []
+    for k in extra[1:]:
+        df[k] = df[k].astype(np.float64)
+    return df[list(JOB_COLUMNS) + extra]
 
 
 def chunk_bounds(jobs: pd.DataFrame) -> list[tuple[int, int]]:

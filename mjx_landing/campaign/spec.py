@@ -26,6 +26,9 @@ field               meaning
 ``swing_bandwidths`` factors b of the swing-foot task's gains of eq. (4) (K_p b^2, K_v b), each
                     a rollout of every variant (default ``[1.0]``), on top of the
                     controller's own ``swing_bandwidth``; one compiled program for all
+``perturbations``  list of tables ``{name, field = value, ...}``, optional: each rollout
+                    config runs under each perturbation of the physics or the robot
+                    (`config.perturbations`); the nominal one is added first
 ``setup``           str, optional: a named setup (`campaign.setups`, ``sweeps/setups/``) whose
                     ``[controller]`` and ``[physics]`` values are the base of the tables below
 ``controller``      table of `wbc.WBCConfig` fields, optional (`campaign.settings`)
@@ -50,6 +53,7 @@ from mjx_landing.campaign import settings, setups
 from mjx_landing.config import paths
 from mjx_landing.config.files import read_toml
 from mjx_landing.config.gains import GAIN_SETS, GainSet
+from mjx_landing.config.perturbations import Perturbation, parse_perturbations
 from mjx_landing.config.validate import is_int, is_name, is_number
 from mjx_landing.config.variants import MAX_HEEL_ANGLE_DEG, NO_GAINS, VARIANTS, parse_variant
 from mjx_landing.control.config import MAX_SWING_BANDWIDTH  # plain Python, no JAX
@@ -75,8 +79,12 @@ __all__ = [
 #: columns and it has no terrain-overrides column, so shards of 3 do not fit.
 #: 5: the job table (and so the shards) has the column swing_bandwidth. 6: the results
 #: have the per-landing impact metrics (`sim.rollout.LandingTracker`), and the old window
-#: peak is named window_peak_force_n.
-ENGINE_VERSION = 6
+#: peak is named window_peak_force_n. 7: the controller computes HAC's parts one by one
+#: (the ablation flags, the ground normal, the reference before HAC first), which changes
+#: float32 rounding though not the equations: a walk of the same spec can differ from 6
+#: in its last digits and, through them, in later ticks; and the results have the
+#: first_tile_* impact columns.
+ENGINE_VERSION = 7
 
 _FIELDS = (
     "name",
@@ -91,6 +99,7 @@ _FIELDS = (
     "gains",
     "heel_angles_deg",
     "swing_bandwidths",
+    "perturbations",
     "setup",
     "controller",
     "physics",
@@ -129,6 +138,9 @@ class SweepSpec:
     heel_angles_deg: tuple[float, ...] = (5.0,)
     swing_bandwidths: tuple[float, ...] = (1.0,)
     """Per-rollout factors of the swing-foot task's gains (`controller.VariantParams`)."""
+    perturbations: tuple[Perturbation, ...] = ()
+    """Perturbations of the physics or robot (`config.perturbations`), nominal first;
+    empty: none (the jobs then have no perturbation columns)."""
     steps: int = 10
     chunk_size: int = 64
     description: str = ""
@@ -166,6 +178,8 @@ class SweepSpec:
         )
         if self.swing_bandwidths != (1.0,):  # absent at the default, likewise
             d["swing_bandwidths"] = list(self.swing_bandwidths)
+        if self.perturbations:
+            d["perturbations"] = [p.to_spec() for p in self.perturbations]
         if self.mix_experiments:  # absent when false, as in sweeps written before it
             d["mix_experiments"] = True
         if self.setup != "default":
@@ -216,7 +230,7 @@ class SweepSpec:
 
     def configs(self) -> list[dict[str, Any]]:
         """The rollouts of one trial: variant, style, hac, gains (GainSet or None), angle,
-        swing-foot bandwidth factor."""
+        swing-foot bandwidth factor, perturbation (`Perturbation`, or None without any)."""
         out = []
         for name in self.variants:
             v = parse_variant(name)
@@ -224,10 +238,11 @@ class SweepSpec:
             for g in self.gains if v.hac else (None,):
                 for a in angles:
                     for b in self.swing_bandwidths:
-                        out.append(
-                            {"variant": name, "style": v.style, "hac": v.hac, "gains": g,
-                             "heel_angle_deg": a, "swing_bandwidth": b}
-                        )  # fmt: skip
+                        for p in self.perturbations or (None,):
+                            out.append(
+                                {"variant": name, "style": v.style, "hac": v.hac, "gains": g,
+                                 "heel_angle_deg": a, "swing_bandwidth": b, "perturbation": p}
+                            )  # fmt: skip
         return out
 
     @property
@@ -547,6 +562,9 @@ def _parse(d: Mapping[str, Any], src: str) -> SweepSpec:
     bandwidths = _parse_bandwidths(
         _list_field(d, "swing_bandwidths", src, [1.0], "swing-foot bandwidth factors"), src
     )
+    perts = ()
+    if "perturbations" in d:
+        perts = parse_perturbations(d["perturbations"], src)
     setup_ref = d.get("setup", setups.DEFAULT_SETUP)
     if not isinstance(setup_ref, str):
         raise _fail(src, f"field 'setup' must be a setup name or path, got {setup_ref!r}.")
@@ -562,6 +580,7 @@ def _parse(d: Mapping[str, Any], src: str) -> SweepSpec:
         gains=gains,
         heel_angles_deg=angles,
         swing_bandwidths=bandwidths,
+        perturbations=perts,
         steps=steps,
         chunk_size=chunk,
         description=description,

@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_landing.config.variants import FULL_HAC
 from mjx_landing.control import gait as gait_lib
 from mjx_landing.control import hac as hac_lib
 from mjx_landing.control import qp as qp_lib
@@ -75,6 +76,19 @@ def swing_params(cfg: gait_lib.GaitConfig, ft_sign=-1.0, ft_threshold=30.0) -> S
     )
 
 
+class Perturb(NamedTuple):
+    """Per-rollout perturbations the controller sees (`config.perturbations`; `sim.perturb`
+    applies the plant's side). Factors are 1 and offsets 0 at the nominal."""
+
+    qp_friction_scale: jax.Array  # () factor of WBCConfig.friction in the QP
+    ft_threshold_scale: jax.Array  # () factor of the contact-detection threshold
+    mass_scale: jax.Array  # () the plant's masses over the controller's model's
+    com_error_m: jax.Array  # () m, the torso's CoM ahead of the model's (torso x)
+    ft_noise_n: jax.Array  # () N, std of the force readings' white noise
+    ft_bias_n: jax.Array  # () N, offset of the sensors' normal force
+    noise_seed: jax.Array  # () the noise stream's seed (a whole number below 2^24)
+
+
 class VariantParams(NamedTuple):
     """What differs between the variants of a trial; arrays, so they can be batched.
 
@@ -88,12 +102,22 @@ class VariantParams(NamedTuple):
     gains: hac_lib.HACGains  # (3,) each
     # () factor b of the swing-foot task's gains, eq. (4): K_p b^2, K_v b (1: WBCConfig's)
     swing_bandwidth: jax.Array | float = 1.0
+    # The parts of HAC that run (the ablation variants); the full HAC by default.
+    hac_flags: hac_lib.HACFlags = hac_lib.HACFlags()
+    # Perturbations of a perturbed sweep (None: none, and none of their code is traced).
+    pert: Perturb | None = None
 
 
 def variant_params(
-    style: str, heel_angle_deg: float, hac: bool, gains, swing_bandwidth: float = 1.0
+    style: str,
+    heel_angle_deg: float,
+    hac: bool,
+    gains,
+    swing_bandwidth: float = 1.0,
+    parts=None,
 ) -> VariantParams:
-    """VariantParams for one variant (numpy float64; cast by the caller)."""
+    """VariantParams for one variant (numpy float64; cast by the caller). `parts`: a
+    `config.variants.HACParts` (None: the full HAC)."""
     g = hac_lib.make_gains(gains) if isinstance(gains, str | dict) else gains
     hs = style == "HS"
     return VariantParams(
@@ -102,6 +126,7 @@ def variant_params(
         hac=np.float64(bool(hac)),
         gains=hac_lib.HACGains(*(np.asarray(a, np.float64) for a in g)),
         swing_bandwidth=np.float64(swing_bandwidth),
+        hac_flags=hac_lib.flags_of(FULL_HAC if parts is None else parts),
     )
 
 
@@ -200,27 +225,8 @@ def walk_refs(
     swinging = jnp.stack([row.swing_foot == k for k in range(N_FEET)])
     rolling = ~swinging & (row.roll_phase < 1.0) & hs
 
-    # HAC: admittance state from the sensed wrench in late swing, held through the heel
-    # roll (see hac.py).
-    f, t = foot_wrench_world(rs, sp.ft_sign)
-    moment = t + jnp.cross(rs.ft_pos - rs.sole_pos, f)  # about the sole centre
-    contact = f[:, 2] > sp.ft_threshold
-    window = ((swinging & (row.swing_phase >= sp.hac_window)) | rolling) & (vp.hac > 0.5)
-    hac_st = hac_lib.update(
-        vp.gains,
-        st.hac,
-        contact=contact,
-        window=window,
-        hold=rolling,
-        reset=lift,
-        sole_pos=rs.sole_pos,
-        sole_rot=rs.sole_rot,
-        force=f,
-        moment=moment,
-        dt=sp.dt,
-    )
-
-    pos, vel, acc, rot, w, wd, task, stance, corners = ([] for _ in range(9))
+    # The references of (4) before HAC: the swing, or the heel roll that follows it.
+    orig = []
     for k in range(N_FEET):
         sw = gait_lib.swing_reference(
             swing_start[k],
@@ -239,20 +245,50 @@ def walk_refs(
             row.target[k], row.roll_phase[k], sp.roll_duration, angle, sp.foot_heel_offset
         )
         pick = lambda a, b, s=swinging[k]: jnp.where(s, a, b)  # noqa: E731
-        p = pick(sw.pitch, rl.pitch)
         pv = pick(sw.pitch_vel, rl.pitch_vel)
-        pa = pick(sw.pitch_acc, rl.pitch_acc)
         zero = 0.0 * pv
-        ref_k = hac_lib.modify_reference(
-            hac_st,
-            k,
-            pick(sw.pos, rl.pos),
-            pick(sw.vel, rl.vel),
-            pick(sw.acc, rl.acc),
-            rot_y(p),
-            jnp.stack([zero, pv, zero]),
-            jnp.stack([zero, pa, zero]),
+        orig.append(
+            (
+                pick(sw.pos, rl.pos),
+                pick(sw.vel, rl.vel),
+                pick(sw.acc, rl.acc),
+                rot_y(pick(sw.pitch, rl.pitch)),
+                jnp.stack([zero, pv, zero]),
+                jnp.stack([zero, pick(sw.pitch_acc, rl.pitch_acc), zero]),
+            )
         )
+
+    # HAC: admittance state from the sensed wrench in late swing, held through the heel
+    # roll (see hac.py).
+    f, t = foot_wrench_world(rs, sp.ft_sign)
+    moment = t + jnp.cross(rs.ft_pos - rs.sole_pos, f)  # about the sole centre
+    threshold = sp.ft_threshold
+    if vp.pert is not None:
+        threshold = threshold * vp.pert.ft_threshold_scale
+    contact = f[:, 2] > threshold
+    window = ((swinging & (row.swing_phase >= sp.hac_window)) | rolling) & (vp.hac > 0.5)
+    desired = hac_lib.Desired(*(jnp.stack([o[i] for o in orig]) for i in (0, 1, 3, 4)))
+    hac_st = hac_lib.update(
+        vp.gains,
+        st.hac,
+        contact=contact,
+        window=window,
+        hold=rolling,
+        reset=lift,
+        sole_pos=rs.sole_pos,
+        sole_rot=rs.sole_rot,
+        force=f,
+        moment=moment,
+        dt=sp.dt,
+        flags=vp.hac_flags,
+        ground_normal=rs.ground_normal,
+        sole_vel=rs.sole_vel,
+        desired=desired,
+    )
+
+    pos, vel, acc, rot, w, wd, task, stance, corners = ([] for _ in range(9))
+    for k in range(N_FEET):
+        ref_k = hac_lib.modify_reference(hac_st, k, *orig[k], reset=vp.hac_flags.reset)
         for lst, v in zip((pos, vel, acc, rot, w, wd), ref_k, strict=True):
             lst.append(v.astype(dtype))
         in_task = swinging[k] | rolling[k]
@@ -276,6 +312,7 @@ def walk_refs(
         stance=jnp.stack(stance),
         corner_active=jnp.stack(corners),
         foot_bandwidth=jnp.asarray(vp.swing_bandwidth, dtype),
+        friction_scale=1.0 if vp.pert is None else jnp.asarray(vp.pert.qp_friction_scale, dtype),
     )
     st = st._replace(swing_start=swing_start, swing_start_pitch=swing_start_pitch, hac=hac_st)
     return refs, st

@@ -50,6 +50,8 @@ class TaskRefs(NamedTuple):
     corner_active: jax.Array  # (2, 4) 1 where a contact point may carry force
     # () per-rollout factor of the swing-foot gains (VariantParams.swing_bandwidth)
     foot_bandwidth: jax.Array | float = 1.0
+    # () per-rollout factor of the QP's friction coefficient (a perturbation, `Perturb`)
+    friction_scale: jax.Array | float = 1.0
 
 
 class QPOutput(NamedTuple):
@@ -85,9 +87,12 @@ def friction_basis(rot: jax.Array, mu: float) -> jax.Array:
     return jnp.stack([n + mu * t1, n - mu * t1, n + mu * t2, n - mu * t2], axis=1)
 
 
-def contact_maps(cfg: WBCConfig, rs: RobotState):
-    """Per-point bases U (2,4,3,4) and J^T U (nv, 32) for lambda = U beta."""
-    U = jax.vmap(lambda r: friction_basis(r, cfg.friction))(rs.sole_rot)  # (2, 3, 4)
+def contact_maps(cfg: WBCConfig, rs: RobotState, mu_scale: jax.Array | float = 1.0):
+    """Per-point bases U (2,4,3,4) and J^T U (nv, 32) for lambda = U beta; the pyramids'
+    coefficient is ``cfg.friction`` times ``mu_scale`` (`TaskRefs.friction_scale`)."""
+    unscaled = isinstance(mu_scale, float | int) and mu_scale == 1.0
+    mu = cfg.friction if unscaled else cfg.friction * mu_scale
+    U = jax.vmap(lambda r: friction_basis(r, mu))(rs.sole_rot)  # (2, 3, 4)
     U = jnp.broadcast_to(U[:, None], (N_FEET, N_CORNERS, 3, N_EDGES))
     JU = jnp.einsum("fcxv,fcxe->vfce", rs.corner_jac, U).reshape(rs.qvel.shape[0], -1)
     return U, JU
@@ -107,7 +112,7 @@ def build_qp(
     nv = rs.qvel.shape[0]
     nb = N_FEET * N_CORNERS * N_EDGES
     dtype = rs.M.dtype
-    U, JU = contact_maps(cfg, rs) if maps is None else maps
+    U, JU = contact_maps(cfg, rs, ref.friction_scale) if maps is None else maps
 
     # Centroidal momentum rate, in acceleration units (divided by the mass): rows on beta.
     m = idx.mass
@@ -254,7 +259,7 @@ def control(
     from a zeroed solution, so one bad tick neither poisons the state nor the solver.
     """
     with jax.named_scope("build_qp"):  # labels for benchmarks/profile_scan.py
-        maps = contact_maps(cfg, rs)
+        maps = contact_maps(cfg, rs, ref.friction_scale)
         problem = build_qp(cfg, idx, rs, ref, maps)
     with jax.named_scope("qp_solve"):
         sol = qp_lib.solve(

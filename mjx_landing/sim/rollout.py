@@ -28,7 +28,7 @@ from mjx_landing.control import controller as ctl
 from mjx_landing.control import gait as gait_lib
 from mjx_landing.control import wbc
 from mjx_landing.plant.robot import RobotIndex, measure_mjx
-from mjx_landing.sim import progress
+from mjx_landing.sim import perturb, progress
 
 COLD_ITERATIONS = 30  # QP iterations of the cold solve that seeds the first warm start
 
@@ -61,6 +61,9 @@ class RolloutConfig:
     # Once per simulated second, hand time and failures to the host (sim.progress); off
     # only to measure what it costs (bench).
     progress: bool = True
+    # The rollouts carry perturbations (`VariantParams.pert`, `sim.perturb`): what the
+    # controller reads and the torso's CoM error. Off, none of it is traced.
+    perturbed: bool = False
 
 
 def pre_control(m: mjx.Model, d: mjx.Data) -> mjx.Data:
@@ -477,9 +480,13 @@ def make_tick(m: mjx.Model, w: Walker):  # noqa: D103
         # device time per part of the tick); they do not change the computation.
         with jax.named_scope("measure"):
             rs = measure_mjx(m, d1, w.idx, contact)
+        rs_c = rs  # what the controller reads; the monitor judges the plant as it is
+        if w.rcfg.perturbed:
+            rs_c = perturb.controller_view(rs, m, d1, vp.pert, w.sp.dt)
+            d1 = d1.replace(xfrc_applied=perturb.torso_wrench(m, d1, w.idx, vp.pert))
         with jax.named_scope("refs"):
-            refs, st = ctl.walk_refs(w.sp, row, rs, st, vp)
-        out = wbc.control(w.wcfg, w.idx, rs, refs, warm_start=st.warm, fallback_tau=st.tau)
+            refs, st = ctl.walk_refs(w.sp, row, rs_c, st, vp)
+        out = wbc.control(w.wcfg, w.idx, rs_c, refs, warm_start=st.warm, fallback_tau=st.tau)
         with jax.named_scope("physics"):
             tau = out.tau.astype(d1.qpos.dtype)
             nxt = physics_substeps(m, d1, tau, w.rcfg.physics_per_control)

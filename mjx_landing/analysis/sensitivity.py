@@ -1,0 +1,205 @@
+"""Sensitivity of the paper's conclusions to what it does not specify: one table with a
+row per perturbation of the physics or the robot (`config.perturbations`, a sweep's
+``perturbations`` axis) and a column per conclusion.
+
+A conclusion is a paired comparison of two variants on the same terrains
+(`config.variants.standard_pairs`: HS vs FF, X+HAC vs X, HS+HAC vs FF+HAC). Its effect
+under a perturbation is the difference of the success ratios, a - b, over the terrains
+both walked, with a 95 % percentile interval from a bootstrap over terrains and the exact
+McNemar p of the discordant terrains. The conclusion *holds* where the interval lies above
+0, is *reversed* where it lies below, and is *not shown* otherwise. Each cell also gives
+the change of the effect against the nominal (the same terrain draws: paired), with its
+interval, so a perturbation that weakens a conclusion without reversing it shows.
+A HAC variant is taken at the first gain set of the results.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from mjx_landing.analysis import stats  # noqa: E402
+from mjx_landing.analysis.report import markdown_table  # noqa: E402
+from mjx_landing.config import files  # noqa: E402
+from mjx_landing.config.perturbations import NOMINAL  # noqa: E402
+from mjx_landing.config.variants import HAC_VARIANTS, standard_pairs  # noqa: E402
+
+__all__ = ["sensitivity_table", "write_sensitivity"]
+
+_VERDICT_COLOR = {"holds": "tab:green", "not shown": "tab:gray", "reversed": "tab:red"}
+
+
+def _success_matrix(d: pd.DataFrame, variant: str, gains: str | None) -> pd.Series:
+    sel = d["variant"] == variant
+    if gains is not None:
+        sel &= d["gains"] == gains
+    g = d.loc[sel]
+    return g.groupby("trial")["success"].first().astype(bool)
+
+
+def _verdict(lo: float, hi: float) -> str:
+    return "holds" if lo > 0 else "reversed" if hi < 0 else "not shown"
+
+
+def sensitivity_table(
+    df: pd.DataFrame, n_boot: int = 2000, seed: int = 0, alpha: float = 0.05
+) -> pd.DataFrame:
+    """One row per (experiment, perturbation, conclusion): ``experiment``,
+    ``perturbation``, ``a``, ``b``, ``n_pairs``, ``rate_a``, ``rate_b``, ``diff`` (a - b),
+    ``lo``, ``hi``, ``p_value`` (exact McNemar), ``verdict`` (holds / not shown /
+    reversed), ``change`` (diff - the nominal's diff), ``change_lo``, ``change_hi``.
+    The bootstrap draws the same terrains for every perturbation and conclusion of an
+    experiment (``seed``), so the changes are paired."""
+    stats.require_columns(
+        df, ["experiment", "variant", "gains", "success", "trial", "perturbation"],
+        "the sensitivity table",
+    )  # fmt: skip
+    d = stats.normalize_results(df)
+    hac_gains = sorted(set(d.loc[d["variant"].isin(HAC_VARIANTS), "gains"]))
+    gain = hac_gains[0] if hac_gains else None
+    rng = np.random.default_rng(seed)
+    rows = []
+    perts = [NOMINAL] + sorted(p for p in d["perturbation"].unique() if p != NOMINAL)
+    perts = [p for p in perts if p in set(d["perturbation"])]
+    for exp in sorted(d["experiment"].unique(), key=stats.natural_key):
+        de = d[d["experiment"] == exp]
+        trials = np.unique(de["trial"].to_numpy())
+        boot = rng.integers(0, trials.size, size=(n_boot, trials.size))
+        nominal: dict[tuple[str, str], np.ndarray] = {}
+        for pert in perts:
+            dp = de[de["perturbation"] == pert]
+            for a, b in standard_pairs(set(dp["variant"])):
+                sa = _success_matrix(dp, a, gain if a in HAC_VARIANTS else None)
+                sb = _success_matrix(dp, b, gain if b in HAC_VARIANTS else None)
+                both = sa.index.intersection(sb.index)
+                if both.empty:
+                    continue
+                x = np.full(trials.size, np.nan)
+                pos = np.searchsorted(trials, both.to_numpy())
+                x[pos] = sa[both].to_numpy(float) - sb[both].to_numpy(float)
+                reps = np.nanmean(x[boot], axis=1)
+                lo, hi = np.nanquantile(reps, [alpha / 2, 1 - alpha / 2])
+                mc = stats.mcnemar_exact(sa[both].to_numpy(), sb[both].to_numpy())
+                row = {
+                    "experiment": exp, "perturbation": pert, "a": a, "b": b,
+                    "n_pairs": int(both.size), "rate_a": float(sa[both].mean()),
+                    "rate_b": float(sb[both].mean()), "diff": float(np.nanmean(x)),
+                    "lo": float(lo), "hi": float(hi), "p_value": mc.p_value,
+                    "verdict": _verdict(lo, hi),
+                    "change": np.nan, "change_lo": np.nan, "change_hi": np.nan,
+                }  # fmt: skip
+                if pert == NOMINAL:
+                    nominal[(a, b)] = x
+                elif (a, b) in nominal:
+                    dx = x - nominal[(a, b)]
+                    rc = np.nanmean(dx[boot], axis=1)
+                    row["change"] = float(np.nanmean(dx))
+                    row["change_lo"], row["change_hi"] = map(
+                        float, np.nanquantile(rc, [alpha / 2, 1 - alpha / 2])
+                    )
+                rows.append(row)
+    cols = ["experiment", "perturbation", "a", "b", "n_pairs", "rate_a", "rate_b", "diff"]
+    cols += ["lo", "hi", "p_value", "verdict", "change", "change_lo", "change_hi"]
+    return pd.DataFrame(rows, columns=cols)
+
+
+def _cell(r) -> str:
+    s = f"{r.diff:+.2f} [{r.lo:+.2f}, {r.hi:+.2f}] {r.verdict}"
+    if np.isfinite(r.change):
+        s += f"; change {r.change:+.2f} [{r.change_lo:+.2f}, {r.change_hi:+.2f}]"
+    return s
+
+
+def _wide(t: pd.DataFrame) -> pd.DataFrame:
+    t = t.assign(conclusion=t["a"] + " vs " + t["b"], cell=[_cell(r) for r in t.itertuples()])
+    order = list(dict.fromkeys(t["conclusion"]))
+    w = t.pivot_table(
+        index=["experiment", "perturbation"], columns="conclusion", values="cell",
+        aggfunc="first", sort=False,
+    )  # fmt: skip
+    return w.reindex(columns=order).fillna("—").reset_index()
+
+
+def _plot(t: pd.DataFrame, path: Path) -> Path:
+    t = t.assign(conclusion=t["a"] + " vs " + t["b"])
+    concl = list(dict.fromkeys(t["conclusion"]))
+    exps = sorted(t["experiment"].unique(), key=stats.natural_key)
+    perts = list(dict.fromkeys(t["perturbation"]))
+    fig, axes = plt.subplots(
+        len(exps), len(concl), figsize=(3.2 * len(concl), 0.32 * len(perts) + 1.6),
+        squeeze=False, sharey=True,
+    )  # fmt: skip
+    y = {p: -i for i, p in enumerate(perts)}  # the nominal on top
+    for i, exp in enumerate(exps):
+        for j, c in enumerate(concl):
+            ax = axes[i, j]
+            s = t[(t["experiment"] == exp) & (t["conclusion"] == c)]
+            for r in s.itertuples():
+                col = _VERDICT_COLOR[r.verdict]
+                ax.plot([r.lo, r.hi], [y[r.perturbation]] * 2, color=col, lw=2)
+                ax.plot(r.diff, y[r.perturbation], "o", color=col, ms=4)
+            ax.axvline(0, color="k", lw=0.8)
+            ax.set_xlim(-1.05, 1.05)
+            ax.set_title(f"{exp}: {c}", fontsize=8)
+            ax.set_yticks([-i for i in range(len(perts))], perts, fontsize=7)
+            ax.grid(alpha=0.3)
+            ax.tick_params(labelsize=7)
+            if i == len(exps) - 1:
+                ax.set_xlabel("success ratio a - b", fontsize=8)
+    fig.suptitle(
+        "Conclusions under perturbations (green: holds, grey: not shown, red: reversed)",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    files.atomic_write(path, lambda f: fig.savefig(f, dpi=120, format="png"))
+    plt.close(fig)
+    return path
+
+
+def write_sensitivity(
+    out_dir: str | Path, df: pd.DataFrame, meta: Mapping[str, object] | None = None
+) -> list[Path]:
+    """Write ``sensitivity.md``, ``sensitivity.csv`` and ``sensitivity.png`` (a forest
+    plot of every conclusion under every perturbation) into ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t = sensitivity_table(df)
+    csv = files.write_text(out / "sensitivity.csv", t.to_csv(index=False))
+    png = _plot(t, out / "sensitivity.png") if not t.empty else None
+    n = df.groupby(["experiment", "perturbation"])["trial"].nunique()
+    head = [
+        "# Sensitivity of the conclusions to the physics and the robot",
+        "",
+        *(f"- {k}: {v}" for k, v in (meta or {}).items()),
+        f"- terrains per experiment and perturbation: {int(n.min())}..{int(n.max())}"
+        if len(n) else "- no rows",
+        "",
+        "How to read: each cell is the difference of the success ratios of the two variants "
+        "(a - b) over the terrains both walked, with its 95 % bootstrap interval over "
+        "terrains, and the verdict: *holds* (the interval is above 0), *not shown* (it "
+        "holds 0), *reversed* (below 0). Under a perturbation, *change* is the effect minus "
+        "the nominal's on the same terrains, with its interval. Perturbations: "
+        "`config.perturbations` (docs/sensitivity.md).",
+        "",
+    ]  # fmt: skip
+    body = markdown_table(_wide(t)) if not t.empty else "_No pair of variants to compare._"
+    held = t[t["perturbation"] != NOMINAL]
+    summary = []
+    if not held.empty:
+        nom = t[t["perturbation"] == NOMINAL].set_index(["experiment", "a", "b"])["verdict"]
+        flips = [
+            f"- {r.experiment}, {r.a} vs {r.b}: {nom.get((r.experiment, r.a, r.b), '?')} "
+            f"nominally, {r.verdict} under {r.perturbation}"
+            for r in held.itertuples()
+            if nom.get((r.experiment, r.a, r.b)) != r.verdict
+        ]
+        summary = ["", "## Verdicts that differ from the nominal", "", *(flips or ["- none"])]
+    md = files.write_text(out / "sensitivity.md", "\n".join([*head, body, *summary, ""]))
+    return [p for p in (md, csv, png) if p is not None]

@@ -1,0 +1,191 @@
+"""Perturbations of the physics and the robot (config.perturbations, sim.perturb): their
+parsing, the job table, and that each reaches what it should."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+import pytest
+from mujoco import mjx
+
+from mjx_landing.campaign import jobs as jobs_lib
+from mjx_landing.campaign import spec as spec_lib
+from mjx_landing.config import perturbations as pert_lib
+from mjx_landing.control import controller as ctl
+from mjx_landing.control import wbc
+from mjx_landing.errors import InvalidConfig
+from mjx_landing.plant.robot import RobotIndex, measure_mujoco
+from mjx_landing.sim import perturb, rollout
+from mjx_landing.sim.walk import WalkSetup
+
+BASE = {
+    "name": "p", "seed": 3, "terrains": 2, "variants": ["FF", "FF+HAC"],
+    "experiments": [{"name": "exp1", "terrain": "exp1"}],
+}  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "raw, words",
+    [
+        ([{"name": "a", "ground_friction": 0.01}], "ground_friction must be a number within"),
+        ([{"name": "a", "friction": 0.5}], "unknown field 'friction'"),
+        ([{"name": "a", "solimp_dmin": 0.9, "solimp_dmax": 0.8}], "must not exceed"),
+        ([{"name": "a"}, {"name": "a", "mass_error": 0.1}], "listed twice"),
+        ([{"ground_friction": 0.5}], "needs a name"),
+        ([{"name": "nominal", "mass_error": 0.1}], "changes nothing"),
+        ([], "non-empty list"),
+        (["mu0.4"], "must be a table"),
+    ],
+)
+def test_bad_perturbations_are_refused(raw, words):
+    with pytest.raises(InvalidConfig, match=words):
+        spec_lib.SweepSpec.from_dict({**BASE, "perturbations": raw})
+
+
+def test_the_nominal_comes_first_and_the_jobs_carry_the_values():
+    s = spec_lib.SweepSpec.from_dict(
+        {**BASE, "perturbations": [{"name": "mu0.4", "ground_friction": 0.4}]}
+    )
+    assert [p.name for p in s.perturbations] == ["nominal", "mu0.4"]
+    assert spec_lib.SweepSpec.from_dict(s.to_dict()) == s
+    j = jobs_lib.expand(s)
+    assert list(j.columns) == list(jobs_lib.JOB_COLUMNS) + list(pert_lib.COLUMNS)
+    assert len(j) == 2 * 2 * 2  # terrains x variants x perturbations
+    mu = j.groupby("perturbation")["pert_ground_friction"].first()
+    assert mu["mu0.4"] == 0.4 and math.isnan(mu["nominal"])
+    # Without perturbations the job table is the one it always was.
+    plain = jobs_lib.expand(spec_lib.SweepSpec.from_dict(BASE))
+    assert list(plain.columns) == list(jobs_lib.JOB_COLUMNS)
+    assert s.fingerprint != spec_lib.SweepSpec.from_dict(BASE).fingerprint
+
+
+def _rows(**cols):
+    n = len(next(iter(cols.values())))
+    base = {f"pert_{k}": [math.nan] * n for k in pert_lib.FIELDS}
+    base.update({f"pert_{k}": v for k, v in cols.items()})
+    return pd.DataFrame({"seed": [3] * n, "trial": list(range(n)), **base})
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return WalkSetup.create("FF", 1)
+
+
+@pytest.fixture(scope="module")
+def measured(setup):
+    """(model, state after the position and velocity stages, RobotState) at `home` with
+    random joint speeds, for any model of the same structure: one compile."""
+    from mjx_landing.plant.robot import measure_mjx
+
+    m_c = setup.m_c
+    dc = rollout.initial_data(m_c)
+    dc.qvel[:] = np.random.default_rng(0).normal(0, 0.3, m_c.nv)
+    d0 = mjx.put_data(m_c, dc)
+
+    @jax.jit
+    def f(m):
+        d = rollout.pre_control(m, d0)
+        return d, measure_mjx(m, d, setup.idx)
+
+    return f
+
+
+def test_two_ground_frictions_give_two_contact_friction_limits(setup):
+    """A batch with two friction values: MJX's contact list (what the constraint solver
+    bounds the contact forces with) holds each rollout's own coefficient."""
+    m_c = setup.m_c
+    mx = mjx.put_model(m_c)
+    fields = perturb.batch_fields(mx, setup.idx, _rows(ground_friction=[0.5, 1.1]), 2)
+    axes = jax.tree_util.tree_map(lambda _: None, mx).tree_replace(dict.fromkeys(fields, 0))
+    mx_b = mx.tree_replace(fields)
+    d = mjx.put_data(m_c, rollout.initial_data(m_c))  # standing: the soles touch
+    # Collision (the position stage) fills each contact's friction from the model.
+    out = jax.jit(jax.vmap(lambda m: mjx.fwd_position(m, d), in_axes=(axes,)))(mx_b)
+    c = out._impl.contact
+    touching = np.asarray(c.dist[0]) < 0
+    assert touching.sum() >= 4
+    mu = np.asarray(c.friction)[:, touching, 0]
+    np.testing.assert_allclose(mu[0], 0.5, rtol=1e-6)
+    np.testing.assert_allclose(mu[1], 1.1, rtol=1e-6)
+    # The nominal rows keep the model's fields untouched.
+    nom = perturb.batch_fields(mx, setup.idx, _rows(ground_friction=[math.nan]), 1)
+    for k, v in nom.items():
+        np.testing.assert_array_equal(np.asarray(v[0]), np.asarray(getattr(mx, k)), err_msg=k)
+
+
+def test_mass_error_scales_the_plant_and_the_controller_keeps_its_model(setup, measured):
+    """With every mass x 1.1 the plant's M - armature and bias forces are 1.1 times the
+    model's; the controller's view divides them back."""
+    mx = mjx.put_model(setup.m_c)
+    fields = perturb.batch_fields(mx, setup.idx, _rows(mass_error=[0.1]), 1)
+    heavy = mx.tree_replace({k: v[0] for k, v in fields.items()})
+    _, rs_nom = measured(mx)
+    d_heavy, rs_heavy = measured(heavy)
+    p = _nominal_perturb(mass_scale=1.1)
+    view = perturb.controller_view(rs_heavy, heavy, d_heavy, p, 0.001)
+    scale = max(1.0, float(np.abs(np.asarray(rs_nom.M)).max()))
+    np.testing.assert_allclose(np.asarray(view.M), np.asarray(rs_nom.M), atol=1e-5 * scale)
+    np.testing.assert_allclose(np.asarray(view.h), np.asarray(rs_nom.h), atol=1e-3)
+    assert not np.allclose(np.asarray(rs_heavy.h), np.asarray(rs_nom.h), atol=1e-2)
+
+
+def _nominal_perturb(**kw):
+    vals = perturb.nominal_params()._asdict() | kw
+    return ctl.Perturb(**{k: jnp.asarray(v, jnp.float32) for k, v in vals.items()})
+
+
+def test_sensor_noise_and_bias_reach_only_what_the_controller_reads(setup, measured):
+    mx = mjx.put_model(setup.m_c)
+    d, rs = measured(mx)
+    same = perturb.controller_view(rs, mx, d, _nominal_perturb(), 0.001)
+    for name in ("M", "h", "ft_force", "ft_torque", "angmom"):
+        np.testing.assert_allclose(np.asarray(getattr(same, name)),
+                                   np.asarray(getattr(rs, name)), rtol=1e-6, atol=1e-6)  # fmt: skip
+    biased = perturb.controller_view(rs, mx, d, _nominal_perturb(ft_bias_n=20.0), 0.001)
+    np.testing.assert_allclose(np.asarray(biased.ft_force - rs.ft_force)[:, 2], 20.0, rtol=1e-5)
+    noisy = [
+        perturb.controller_view(rs, mx, d, _nominal_perturb(ft_noise_n=10.0, noise_seed=s), 0.001)
+        for s in (1.0, 1.0, 2.0)
+    ]
+    n0, n1, n2 = (np.asarray(v.ft_force - rs.ft_force) for v in noisy)
+    np.testing.assert_array_equal(n0, n1)  # one stream per (seed, trial)
+    assert not np.allclose(n0, n2) and 1.0 < np.abs(n0).max() < 60.0
+
+
+def test_com_error_is_the_torso_weight_torque(setup, measured):
+    m_c = setup.m_c
+    mx = mjx.put_model(m_c)
+    d, _ = measured(mx)
+    zero = perturb.torso_wrench(mx, d, setup.idx, _nominal_perturb())
+    assert not np.asarray(zero).any()
+    w = np.asarray(perturb.torso_wrench(mx, d, setup.idx, _nominal_perturb(com_error_m=0.03)))
+    torso = setup.idx.trunk_body[1]
+    weight = m_c.body_mass[torso] * 9.81
+    assert np.count_nonzero(np.abs(w).sum(axis=1)) == 1
+    # Ahead (+x) of the modelled CoM, the weight pitches the torso forward (+y torque).
+    assert w[torso, 4] == pytest.approx(0.03 * weight, rel=0.02)
+
+
+def test_qp_friction_scale_narrows_the_pyramids(setup):
+    m_c = setup.m_c
+    rs = measure_mujoco(m_c, rollout.initial_data(m_c), RobotIndex.from_model(m_c))
+    rs = jax.tree_util.tree_map(jnp.asarray, rs)
+    U1, _ = wbc.contact_maps(setup.wcfg, rs)
+    U2, _ = wbc.contact_maps(setup.wcfg, rs, jnp.asarray(0.5))
+    # Edge n + mu t1 in the sole frame: its tangential part halves.
+    t1 = np.asarray(rs.sole_rot)[0][:, 0]
+    np.testing.assert_allclose(np.asarray(U1)[0, 0, :, 0] @ t1, setup.wcfg.friction, rtol=1e-5)
+    np.testing.assert_allclose(
+        np.asarray(U2)[0, 0, :, 0] @ t1, 0.5 * setup.wcfg.friction, rtol=1e-5
+    )
+
+
+def test_threshold_scale_changes_the_contact_detection():
+    p = perturb.perturb_params(_rows(contact_threshold_n=[15.0, math.nan]), 0.6, 30.0)
+    np.testing.assert_allclose(p.ft_threshold_scale, [0.5, 1.0])
+    np.testing.assert_allclose(p.qp_friction_scale, [1.0, 1.0])
+    np.testing.assert_array_equal(p.noise_seed, [3 * 1_000_003, 3 * 1_000_003 + 1])
