@@ -48,6 +48,18 @@ column                     meaning
 ``max_height_m``           float, optional: largest tile height [m]
 ``max_tilt_deg``           float, optional: largest tile tilt [deg]
 ``max_trunk_tilt_deg``     float, optional: largest trunk tilt of the rollout [deg]
+``first_tile_impact_peak_force_n`` float, optional: ``impact_peak_force_n`` of the first landing
+                           on raised ground of the rollout's preset (its first tile; the
+                           obstacle's landing), NaN without one or without a contact there [N]
+``first_tile_impact_velocity_jump_mps`` float, optional: ``impact_velocity_jump_mps`` of that
+                           landing [m/s]
+``first_tile_impact_impulse_ns`` float, optional: ``impact_impulse_ns`` of that landing [N s]
+``first_tile_contact_time_error_s`` float, optional: first contact minus planned touchdown at
+                           that landing (negative: early) [s]
+``obstacle_height_m``      float, optional: the obstacle's top height (kind 'obstacle'), NaN
+                           for other terrains [m]
+``obstacle_offset_m``      float, optional: the obstacle's shift along x from its footstep
+                           (kind 'obstacle'), NaN for other terrains [m]
 ========================== =====================================================================
 
 The impact columns are NaN for a rollout without any landing contact. Older results
@@ -72,7 +84,7 @@ from statsmodels.stats.contingency_tables import mcnemar as _sm_mcnemar
 from statsmodels.stats.multitest import multipletests as _sm_multipletests
 from statsmodels.stats.proportion import proportion_confint as _sm_proportion_confint
 
-from mjx_landing.config.variants import HAC_VARIANTS, NO_GAINS, VARIANTS
+from mjx_landing.config.variants import HAC_VARIANTS, NO_GAINS, VARIANTS, standard_pairs
 from mjx_landing.errors import MjxLandingError
 
 __all__ = [
@@ -102,10 +114,10 @@ __all__ = [
     "validate_results",
 ]
 
-#: Variants in the order of the paper's Table II.
+#: Variants in the order of the paper's Table II, then the ablations of HAC.
 VARIANT_ORDER: tuple[str, ...] = VARIANTS
-#: Each HAC variant and the variant it adds HAC to (its non-HAC twin).
-HAC_TWIN: dict[str, str] = {v: v.removesuffix("+HAC") for v in HAC_VARIANTS}
+#: Each HAC variant of Table II and the variant it adds HAC to (its non-HAC twin).
+HAC_TWIN: dict[str, str] = {"FF+HAC": "FF", "HS+HAC": "HS"}
 #: Recognised ``failure_mode`` values.
 FAILURE_MODES: tuple[str, ...] = ("nan", "fell", "tilt", "body_contact", "not_still", "incomplete")
 #: Per-rollout metrics summarised (median) in :func:`cell_table`.
@@ -146,6 +158,12 @@ OPTIONAL_COLUMNS: tuple[str, ...] = (
     "max_height_m",
     "max_tilt_deg",
     "max_trunk_tilt_deg",
+    "first_tile_impact_peak_force_n",
+    "first_tile_impact_velocity_jump_mps",
+    "first_tile_impact_impulse_ns",
+    "first_tile_contact_time_error_s",
+    "obstacle_height_m",
+    "obstacle_offset_m",
 )
 
 _CI_METHODS = {"wilson": "wilson", "clopper-pearson": "beta", "beta": "beta"}
@@ -516,19 +534,24 @@ def table2(df: pd.DataFrame, method: str = "wilson", alpha: float = 0.05) -> pd.
 
 
 def _comparison_pairs(variants_gains: pd.DataFrame) -> list[tuple[dict, dict]]:
-    """The comparisons of :func:`comparisons` for one experiment's (variant, gains) set."""
+    """The comparisons of :func:`comparisons` for one experiment's (variant, gains) set:
+    `config.variants.standard_pairs`, those between variants with HAC once per gain set."""
     present = set(map(tuple, variants_gains[["variant", "gains"]].to_numpy()))
     variants = {v for v, _ in present}
-    hac_gains = sorted({g for v, g in present if v in HAC_TWIN}, key=_gains_rank)
+    hac_gains = {g for v, g in present if v in HAC_VARIANTS}
     pairs: list[tuple[dict, dict]] = []
-    if {"HS", "FF"} <= variants:
-        pairs.append(({"variant": "HS"}, {"variant": "FF"}))
-    for g in hac_gains:
-        for hac, twin in HAC_TWIN.items():
-            if (hac, g) in present and twin in variants:
-                pairs.append(({"variant": hac, "gains": g}, {"variant": twin}))
-        if ("HS+HAC", g) in present and ("FF+HAC", g) in present:
-            pairs.append(({"variant": "HS+HAC", "gains": g}, {"variant": "FF+HAC", "gains": g}))
+    std = standard_pairs(variants)
+    for a, b in std:
+        if a not in HAC_VARIANTS and b not in HAC_VARIANTS:
+            pairs.append(({"variant": a}, {"variant": b}))
+    for g in sorted(hac_gains, key=_gains_rank):
+        for a, b in std:
+            if a not in HAC_VARIANTS and b not in HAC_VARIANTS:
+                continue
+            keys = [{"variant": v, "gains": g} if v in HAC_VARIANTS else {"variant": v}
+                    for v in (a, b)]  # fmt: skip
+            if all((k["variant"], g) in present for k in keys if "gains" in k):
+                pairs.append((keys[0], keys[1]))
     return pairs
 
 
@@ -536,7 +559,8 @@ def comparisons(df: pd.DataFrame, on: str = "terrain_id") -> pd.DataFrame:
     """Paired exact McNemar tests of the variants, per experiment, paired by terrain.
 
     For each experiment: HS vs FF, and for each HAC gain set: FF+HAC vs FF, HS+HAC vs HS
-    (each HAC variant against its non-HAC twin) and HS+HAC vs FF+HAC. Pairs whose
+    (each HAC variant against its non-HAC twin), HS+HAC vs FF+HAC, and each ablation of
+    HAC (`config.variants.ABLATIONS`) against the full X+HAC and against X. Pairs whose
     variants are not both present are skipped. Columns: ``experiment``, ``a``, ``b``
     (row labels), ``n_pairs`` (common terrains), ``a_only`` (a succeeds, b fails),
     ``b_only``, ``p_value`` (exact two-sided), ``p_holm`` (Holm-adjusted within the

@@ -17,10 +17,12 @@ from mjx_landing.cli import (
     common,
     doe,
     figures,
+    impacts,
     info,
     margin,
     replay,
     sweep,
+    tracking,
     tune,
     walk,
 )
@@ -44,6 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
     walk.add_parser(sub)
     sweep.add_parser(sub)  # table2, sweep
     margin.add_parser(sub)
+    tracking.add_parser(sub)
+    impacts.add_parser(sub)
     calibrate.add_parser(sub)
     figures.add_parser(sub)
     bench.add_parser(sub)

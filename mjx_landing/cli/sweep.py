@@ -22,6 +22,7 @@ __all__ = [
     "run_flags",
     "run_sweep_command",
     "spec_for_device",
+    "statistic_command",
     "write_table2_report",
 ]
 
@@ -156,6 +157,38 @@ def plan_line(s, origins: dict[str, str]) -> str:
     )
 
 
+def statistic_command(args: argparse.Namespace, build, title: str, kind: str, write, describe):
+    """Run a command that is one sweep and a statistic of its results (``impacts``,
+    ``tracking``): check ``--terrains``, ``--seed`` and ``--chunk-size`` and the spec
+    ``build(n)`` makes before JAX, print the plan (``describe(spec)`` names what runs),
+    run or resume it, and write the statistic with ``write(out, results, meta) ->
+    [md, ...]``; run.json keeps ``kind`` so that `report DIR` writes it again."""
+    from mjx_landing.campaign import workers
+    from mjx_landing.errors import MjxLandingError
+
+    for flag, v in (("--terrains", args.terrains), ("--chunk-size", args.chunk_size)):
+        if v is not None and v <= 0:
+            return common.fail(f"{flag} must be a positive integer, got {v}.")
+    if args.seed < 0:
+        return common.fail(f"--seed must be an integer >= 0, got {args.seed}.")
+    cluster = workers.Cluster(1, 0, None)
+    try:
+        s, _ = spec_for_device(build, args.terrains, args, cluster, 4, 200)
+    except MjxLandingError as e:
+        return common.fail(str(e))
+    print(f"plan: {describe(s)} on {s.experiments[0].terrain}, seed {s.seed}, "
+          f"{s.terrains} terrains ({s.n_rollouts} rollouts)")  # fmt: skip
+
+    def writer(df, out: Path, spec, title: str, head: dict, finalize) -> str:
+        meta = {**head, "terrain": spec.experiments[0].terrain, "title": title}
+        # What `report DIR` needs to write the same files again.
+        finalize({"kind": kind, "title": title, "meta": meta})
+        paths = write(out, df, meta)
+        return f"wrote {', '.join(str(p) for p in paths)}\n" + paths[0].read_text()
+
+    return run_sweep_command(s, Path(args.out), args, title, cluster, writer)
+
+
 def spec_for_device(build, terrains, args, cluster, on_cpu: int, on_accelerator: int):
     """``(build(n), origin)`` with n = ``terrains``, or, where it is None, the device's
     default: ``build(1)`` is checked first (the presets too, and that --out can be
@@ -227,7 +260,19 @@ def write_table2_report(
     finalize(rep)
     paths = report.write_table2(df, out, **rep)
     names = ", ".join(p.name for p in (paths.md, paths.csv, paths.png, paths.html))
-    return f"wrote {out}/results.parquet, run.json, {names}\n" + paths.md.read_text()
+    text = f"wrote {out}/results.parquet, run.json, {names}\n" + paths.md.read_text()
+    for p in _sensitivity(df, out, rep.get("meta")):
+        text += f"wrote {p}\n" + (p.read_text() if p.suffix == ".md" else "")
+    return text
+
+
+def _sensitivity(df, out: Path, meta) -> list:
+    """A perturbed sweep's sensitivity table (`analysis.sensitivity`); none otherwise."""
+    if "perturbation" not in df.columns:
+        return []
+    from mjx_landing.analysis import sensitivity
+
+    return sensitivity.write_sensitivity(out, df, meta)
 
 
 def run_sweep_command(
@@ -497,6 +542,8 @@ def cmd_report(args: argparse.Namespace) -> int:
             return 0
         else:
             paths = report.rebuild_report(out, results=a.table.to_pandas())
+            for p in _sensitivity(a.table.to_pandas(), out, None):
+                print(f"wrote {p}")
     except (FileNotFoundError, ValueError) as e:
         return common.fail(str(e))
     print(f"wrote {paths.md}, {paths.csv}, {paths.png}, {paths.html}")
@@ -504,8 +551,8 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def _rebuild_other(out: Path, df) -> list | None:
-    """The report of a margin or calibration run, from the record its run kept in
-    run.json (None for a Table II)."""
+    """The report of a margin, impacts, tracking or calibration run, from the record its
+    run kept in run.json (None for a Table II)."""
     import json
 
     try:
@@ -517,6 +564,14 @@ def _rebuild_other(out: Path, df) -> list | None:
 
         frame = margin.results_frame(df, rec["severities"])
         return margin.write_margin(out, frame, rec.get("meta"))
+    if rec.get("kind") == "impacts":
+        from mjx_landing.analysis import impacts
+
+        return impacts.write_impacts(out, df, rec.get("meta"))
+    if rec.get("kind") == "tracking":
+        from mjx_landing.analysis import tracking
+
+        return tracking.write_tracking(out, df, rec.get("meta"))
     if rec.get("kind") == "calibration":
         from mjx_landing.analysis import calibration
 

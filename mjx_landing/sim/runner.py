@@ -33,10 +33,11 @@ import pandas as pd
 from mujoco import mjx
 
 from mjx_landing.config import gains as gains_lib
+from mjx_landing.config.variants import VARIANTS, parse_variant
 from mjx_landing.control import controller as ctl
 from mjx_landing.errors import InvalidConfig
 from mjx_landing.plant import terrain as terrain_lib
-from mjx_landing.sim import progress, rollout, sharding
+from mjx_landing.sim import perturb, progress, rollout, sharding
 from mjx_landing.sim.walk import WalkSetup
 
 
@@ -133,8 +134,15 @@ def variant_batch(jobs: pd.DataFrame) -> ctl.VariantParams:
         hac = bool(row["hac"])
         g = gains_lib.GainSet.from_row(str(row["gains"]), row).arrays() if hac else off
         b = float(row.get("swing_bandwidth", 1.0))
-        vps.append(ctl.variant_params(row["style"], float(row["heel_angle_deg"]), hac, g, b))
+        name = row.get("variant")
+        parts = parse_variant(name).parts if name in VARIANTS else None
+        vps.append(ctl.variant_params(row["style"], float(row["heel_angle_deg"]), hac, g, b, parts))
     return jax.tree_util.tree_map(lambda *a: np.stack(a), *vps)
+
+
+def _with_perturbed_fields(mx_b, in_axes, fields: dict):
+    """The batched model and its vmap axes with `perturb.BATCHED_FIELDS` per rollout."""
+    return mx_b.tree_replace(fields), in_axes.tree_replace(dict.fromkeys(fields, 0))
 
 
 def experiment_terrains(experiments) -> dict[str, tuple[str, dict]]:
@@ -256,25 +264,28 @@ class ChunkRunner:
 
     def program(
         self, terrain_ref: str, overrides: dict | None = None, steps: int = 10, *,
-        compile: bool = True,
+        compile: bool = True, perturbed: bool = False,
     ) -> ChunkProgram:  # fmt: skip
         """The chunk program of a terrain preset (with field ``overrides``) and its inputs;
         with ``compile=False`` everything but the compile (``fn`` is then the jitted
         function, ``compile_s`` NaN, nothing cached): for callers that build their own
-        program from the parts, like `bench`."""
+        program from the parts, like `bench`. ``perturbed``: the program of a perturbed
+        sweep (`sim.perturb`: more batched model fields, `VariantParams.pert`)."""
         overrides = dict(overrides or {})
-        ref_key = _ref_key(terrain_ref, overrides, steps)
+        ref_key = (*_ref_key(terrain_ref, overrides, steps), perturbed)
         if compile and self._keys.get(ref_key) in self._cache:
             return self._cache[self._keys[ref_key]]
         preset = load_terrain(terrain_ref, overrides)
         m_c, layout, ids = _terrain_model(preset, steps, self.gait_overrides, self.params)
         # Keyed by the model, not the preset's name: Experiment 1 and 2 (and any presets
         # that differ only in their draws) share one compiled program.
-        key = (_structure_hash(m_c, layout, ids), steps)
+        key = (_structure_hash(m_c, layout, ids), steps, perturbed)
         self._keys[ref_key] = key
         if key in self._cache:
             return self._cache[key]
-        rcfg = rollout.RolloutConfig(log_every=self.log_every, progress=self.progress)
+        rcfg = rollout.RolloutConfig(
+            log_every=self.log_every, progress=self.progress, perturbed=perturbed
+        )
         setup = WalkSetup.create(
             "HS", steps, m_c=m_c, rcfg=rcfg, wcfg=self.wcfg, **self.gait_overrides
         )
@@ -291,9 +302,14 @@ class ChunkRunner:
         mx_b, in_axes = terrain_lib.batch_model(
             mx, ids, terrain_lib.sample_batch(preset, layout, 0, trials)
         )
+        variant = setup.variant
+        if perturbed:
+            variant = variant._replace(pert=perturb.nominal_params())
+            mx_b, in_axes = _with_perturbed_fields(mx_b, in_axes, perturb.batch_fields(
+                mx, setup.idx, None, B))  # fmt: skip
         vp = jax.tree_util.tree_map(
             lambda a: jnp.broadcast_to(jnp.asarray(a, jnp.float32), (B,) + np.shape(a)),
-            setup.variant,
+            variant,
         )
         axes = (in_axes, 0, None, 0)
         nd = len(self.devices)
@@ -384,7 +400,8 @@ class ChunkRunner:
 
     def __call__(self, jobs: pd.DataFrame) -> pd.DataFrame:
         ref, ov = self.job_terrains(jobs.iloc[:1])[0]
-        c = self.program(ref, ov, int(jobs["steps"].iloc[0]))
+        perturbed = "perturbation" in jobs.columns
+        c = self.program(ref, ov, int(jobs["steps"].iloc[0]), perturbed=perturbed)
         self.last_program = c
         n = len(jobs)
         B = self.compiled_batch_size
@@ -398,8 +415,14 @@ class ChunkRunner:
             for p, s, t in zip(presets, seeds, padded.trial.to_numpy(), strict=True)
         ]
         samples = terrain_lib.TerrainSample(*(np.stack(x) for x in zip(*samples, strict=True)))
-        mx_b, _ = terrain_lib.batch_model(c.mx, c.tile_ids, samples)
-        vp = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float32), variant_batch(padded))
+        mx_b, in_axes = terrain_lib.batch_model(c.mx, c.tile_ids, samples)
+        vp = variant_batch(padded)
+        if perturbed:
+            nominal = (c.setup.wcfg.friction, c.setup.rcfg.ft_threshold)
+            vp = vp._replace(pert=perturb.perturb_params(padded, *nominal))
+            fields = perturb.batch_fields(c.mx, c.setup.idx, padded, B)
+            mx_b, _ = _with_perturbed_fields(mx_b, in_axes, fields)
+        vp = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float32), vp)
         if c.shardings is None:
             mx_b, vp = jax.device_put((mx_b, vp), self.devices[0])
         else:
@@ -416,6 +439,22 @@ class ChunkRunner:
             mi = jax.tree_util.tree_map(lambda a, i=i: a[i], met)
             s = rollout.summarize(mi, c.setup.plan, c.setup.rcfg)
             window = s["window_peak_force_n"]
+            # The first landing on raised ground: landing j (1-based) is entry j - 1 of the
+            # per-landing lists (one per planned swing); NaN without one or a contact there.
+            p, per = presets[i], s["landings"]
+            slot = p.landings[0] - 1 if p.landings else -1
+            first_tile = {
+                f"first_tile_{m.removeprefix('first_')}": (
+                    _nan_if_none(per[m][slot]) if 0 <= slot < len(per[m]) else np.nan
+                )
+                for m in (
+                    "impact_peak_force_n",
+                    "impact_velocity_jump_mps",
+                    "impact_impulse_ns",
+                    "first_contact_time_error_s",
+                )
+            }
+            obstacle = p.kind == "obstacle"
             rows.append(
                 {
                     "job": int(jobs.job.iloc[i]),
@@ -439,6 +478,9 @@ class ChunkRunner:
                     "max_height_m": float(samples.max_height[i]),
                     "max_tilt_deg": float(np.rad2deg(samples.max_tilt[i])),
                     "max_trunk_tilt_deg": s["max_trunk_tilt_deg"],
+                    **first_tile,
+                    "obstacle_height_m": float(samples.height[i, 0]) if obstacle else np.nan,
+                    "obstacle_offset_m": float(samples.offset[i, 0]) if obstacle else np.nan,
                 }
             )
         return pd.DataFrame(rows)

@@ -54,7 +54,7 @@ _KIND_KEYS = {
         "layout",
         "grid_margin",
     ),
-    "obstacle": ("footstep", "height"),
+    "obstacle": ("footstep", "height", "height_range", "offset_range"),
     "flat": (),
 }
 
@@ -77,8 +77,9 @@ class TerrainPreset:
     kind: str = "tiles"
     """'tiles' (random tiles), 'obstacle' (one flat raised tile), 'flat'."""
     height_range: tuple[float, float] = (0.0, 0.0)
-    """m, (min, max) of the tile top height above the floor ('tiles'), uniform, before
-    ``severity`` scales it."""
+    """m, (min, max) of the tile top height above the floor ('tiles'), or of the
+    obstacle's ('obstacle', instead of a fixed ``height``; the default (0, 0) there means
+    the fixed ``height``), uniform per trial, before ``severity`` scales it."""
     tilt_range_deg: tuple[float, float] = (0.0, 0.0)
     """deg, (min, max) of |tilt| about x and about y, drawn independently with a random
     sign ('tiles'), uniform in magnitude, before ``severity`` scales it."""
@@ -100,7 +101,11 @@ class TerrainPreset:
     """Landing (1-based) on the obstacle ('obstacle'); default mid-path of 10 landings."""
     height: float = 0.01
     """m, obstacle top height above the floor ('obstacle'), no tilt (Fig. 5: 1 cm), before
-    ``severity`` scales it."""
+    ``severity`` scales it; unused where ``height_range`` is given."""
+    offset_range: tuple[float, float] = (0.0, 0.0)
+    """m, (min, max) of the obstacle's shift along x from its footstep, uniform per trial
+    ('obstacle'; not scaled by ``severity``); within +-tile_length / 2, so that the
+    planned sole centre stays over the tile."""
     severity: float = 1.0
     """Factor on every tile height and tilt angle (0 flat, 1 as given, at most
     `MAX_SEVERITY`); the random draws of a trial do not depend on it."""
@@ -171,6 +176,20 @@ class TerrainPreset:
         for f in ("tile_length", "tile_width", "tile_thickness"):
             if not getattr(self, f) > 0.0:
                 fail(f, "must be positive (m)")
+        v = self.offset_range
+        if not (
+            isinstance(v, tuple | list) and len(v) == 2 and all(is_finite(x) for x in v)
+        ) or not (v[0] <= v[1]):
+            fail("offset_range", "must be [min, max] in m with min <= max")
+        object.__setattr__(self, "offset_range", (float(v[0]), float(v[1])))
+        if self.kind != "obstacle" and self.offset_range != (0.0, 0.0):
+            fail("offset_range", "needs kind 'obstacle' (only the obstacle shifts per trial)")
+        if max(map(abs, self.offset_range)) > 0.5 * self.tile_length:
+            fail(
+                "offset_range",
+                f"must stay within +-tile_length / 2 = +-{0.5 * self.tile_length:g} m, so that "
+                f"the planned sole centre stays over the obstacle",
+            )
         if self.kind != "flat" and self.tile_thickness < self.min_thickness():
             fail(
                 "tile_thickness",
@@ -200,6 +219,12 @@ class TerrainPreset:
         return ()
 
     @property
+    def random_height(self) -> bool:
+        """Whether the obstacle draws its height from ``height_range`` per trial (kind
+        'obstacle' with a range other than the default (0, 0)), not the fixed ``height``."""
+        return self.kind == "obstacle" and self.height_range != (0.0, 0.0)
+
+    @property
     def max_tilt_deg(self) -> float:
         """deg, largest |tilt| about x or y a tile can get: severity x the range's max."""
         return self.severity * self.tilt_range_deg[1] if self.kind == "tiles" else 0.0
@@ -208,7 +233,7 @@ class TerrainPreset:
     def max_top_height(self) -> float:
         """m, highest tile top-centre height a trial can draw (severity applied)."""
         if self.kind == "obstacle":
-            return self.severity * self.height
+            return self.severity * (self.height_range[1] if self.random_height else self.height)
         if self.kind == "flat":
             return 0.0
         return self.severity * self.height_range[1]
@@ -276,11 +301,22 @@ def load_preset(name_or_path: str | Path) -> TerrainPreset:
             f"Terrain preset file {path}: unknown key(s) {', '.join(unknown)} for kind "
             f"{kind!r}; allowed keys are {', '.join(allowed)}."
         )
+    if kind == "obstacle" and "height" in data and "height_range" in data:
+        raise InvalidConfig(
+            f"Terrain preset file {path} gives both 'height' and 'height_range'; give a fixed "
+            "obstacle height or a range to draw it from, not both."
+        )
     data.setdefault("name", path.stem)
     try:
-        return TerrainPreset(**data)
+        preset = TerrainPreset(**data)
     except InvalidConfig as e:
         raise InvalidConfig(f"Terrain preset file {path}: {e}") from None
+    if "height_range" in data and kind == "obstacle" and not preset.random_height:
+        raise InvalidConfig(
+            f"Terrain preset file {path}: field 'height_range' = [0, 0] draws no height; give "
+            "height = 0 for an obstacle level with the floor, or a range with max > 0."
+        )
+    return preset
 
 
 def load_with_overrides(ref: str | Path, overrides: dict | None) -> TerrainPreset:
@@ -297,4 +333,10 @@ def load_with_overrides(ref: str | Path, overrides: dict | None) -> TerrainPrese
                 )
             fields[k] = tuple(v) if isinstance(v, list) else v
         preset = type(preset)(**fields)
+        if "height" in overrides and preset.random_height:
+            raise InvalidConfig(
+                f"terrain override 'height' has no effect on preset {preset.name!r}, whose "
+                "obstacle height is drawn from height_range; override height_range instead "
+                "([h, h] for a fixed height h)."
+            )
     return preset

@@ -164,7 +164,8 @@ class TerrainSample(NamedTuple):
     without tiles)."""
     offset: np.ndarray = _NO_OFFSET
     """(..., 2) m, shift of every tile's x, y from `TileLayout.center`: the grid's random
-    origin, each in [0, cell); 0 for the other layouts."""
+    origin, each in [0, cell); the obstacle's random shift along x
+    (`TerrainPreset.offset_range`), 0 along y; 0 for the footstep tiles."""
 
 
 def stable_hash(name: str) -> int:
@@ -196,9 +197,11 @@ def sample_terrain(
 
     A function of (seed, trial, preset.name) and the preset's ranges only: not of the
     batch the trial is drawn in, nor of the order of draws. The stream draws the heights,
-    the tilt magnitudes, the tilt signs and (grid only) the grid offset, in that order;
-    ``preset.severity`` multiplies heights and tilts after the draws, so the same trial at
-    another severity is the same ground scaled.
+    the tilt magnitudes, the tilt signs and (grid only) the grid offset, in that order; an
+    obstacle's stream draws its height (from ``height_range``, used where
+    `TerrainPreset.random_height`) and its x offset (from ``offset_range``), in that
+    order. ``preset.severity`` multiplies heights and tilts after the draws (not the
+    obstacle's offset), so the same trial at another severity is the same ground scaled.
     """
     for label, v in (("seed", seed), ("trial", trial)):
         if not (is_int(v) and v >= 0):
@@ -215,9 +218,16 @@ def sample_terrain(
         tilt_x, tilt_y = mag * sign
         if preset.layout == "grid":
             offset = rng.uniform(0.0, 1.0, size=2) * (2.0 * layout.half_size[0, :2])
-    else:  # the obstacle is deterministic; flat has no tiles
-        height = np.full(n, s * preset.height)
+    elif preset.kind == "obstacle":
+        # Both draws are made whichever range is given, so a trial's offset does not
+        # depend on whether its height is random; a fixed obstacle's offset is 0 exactly.
+        rng = np.random.default_rng([int(seed), int(trial), stable_hash(preset.name)])
+        drawn = rng.uniform(*preset.height_range, size=n)
+        height = s * (drawn if preset.random_height else np.full(n, preset.height))
+        offset = np.array([rng.uniform(*preset.offset_range), 0.0])
         tilt_x = tilt_y = np.zeros(n)
+    else:  # flat ground has no tiles
+        height = tilt_x = tilt_y = np.zeros(n)
     return TerrainSample(
         height=height,
         tilt_x=tilt_x,
