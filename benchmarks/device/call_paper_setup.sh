@@ -3,16 +3,20 @@
 #   STAGE=calibrate  the calibration rule on seed 1 (200 terrains x 7 factors, FF, exp2),
 #                    then writes sweeps/setups/paper.toml on the device from its choice and
 #                    runs Table II with it (LAYOUT footstep or grid, N_T2 terrains, seed 2)
-#   STAGE=table2     Table II with --setup paper, footstep layout, N terrains, seed 2
-#                    (B=<factor> writes paper.toml first, for a fresh machine)
-#   STAGE=margin     the margin at the default setup and, with time left, the grid bench
-# Every folder is under $OUT, so what a call finishes comes back (and a sweep resumes).
+#   STAGE=table2     Table II with --setup paper, LAYOUT (footstep or grid), N terrains,
+#                    seed 2 (B=<factor> writes paper.toml first, for a fresh machine)
+#   STAGE=margin     the margin at SETUP (default: default) and, with time left, the grid bench
+#   STAGE=stats      Fig. 5 (impacts) and Fig. 6/7 (tracking) over N_S terrains, --setup paper
+#   STAGE=ablation   sweeps/ablation.toml (or SWEEP=sensitivity) at N_A terrains, --setup SETUP
+# Every folder is under $OUT, so what a call finishes comes back; a folder carried back
+# under resume/ is copied to $OUT first, so the sweep resumes from its saved chunks.
 # Carry [".whl_min"] (benchmarks/device/prepare.sh builds it).
 [ -f /tmp/keep/site/mujoco/__init__.py ] || python3 -m pip install -q --no-index --no-deps \
   --no-compile --no-cache-dir --upgrade --target /tmp/keep/site .whl_min/*.whl >/dev/null 2>&1 \
   || exit 1
 export PYTHONPATH=/tmp/keep/site:$PWD PYTHONUNBUFFERED=1 MJX_LANDING_CACHE_DIR=/tmp/keep/xla
 mkdir -p /tmp/keep/xla && chmod 700 /tmp/keep/xla
+[ -d resume ] && cp -r resume/. "$OUT"/
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
 python3 -m mjx_landing --version
 M="python3 -m mjx_landing"
@@ -37,13 +41,28 @@ calibrate)
   ;;
 table2)
   [ -n "$B" ] && paper "$B"
-  timed timeout ${T_T2:-560} $M table2 --setup paper --terrains ${N:-1000} --seed 2 \
-    --out $OUT/table2_paper_footstep --no-progress 2>&1 | grep -v "it/s\]$" | tail -40
+  timed timeout ${T_T2:-560} $M table2 --setup paper --layout ${LAYOUT:-footstep} \
+    --terrains ${N:-1000} --seed 2 --out $OUT/table2_paper_${LAYOUT:-footstep} --no-progress 2>&1 | grep -v "it/s\]$" | tail -40
   ;;
 margin)
-  timed timeout ${T_M:-450} $M margin --terrains ${N_M:-200} --levels 8 --seed 2 \
-    --out $OUT/margin_default --no-progress 2>&1 | grep -v "it/s\]$" | tail -40
+  [ -n "$B" ] && paper "$B"
+  timed timeout ${T_M:-450} $M margin --setup ${SETUP:-default} --terrains ${N_M:-200} --levels 8 --seed 2 \
+    --out $OUT/margin_${SETUP:-default} --no-progress 2>&1 | grep -v "it/s\]$" | tail -40
+  [ "${T_B:-100}" = 0 ] && exit 0
   timed timeout ${T_B:-100} $M bench --batch 4096 --ticks 300 --terrain-cost \
     --json $OUT/bench_grid.json 2>&1 | tail -20
+  ;;
+stats)
+  [ -n "$B" ] && paper "$B"
+  timed timeout ${T_I:-250} $M impacts --setup paper --terrains ${N_S:-200} --seed 2 \
+    --out $OUT/impacts_paper --no-progress 2>&1 | grep -v "it/s\]$" | tail -30
+  timed timeout ${T_TR:-300} $M tracking --setup paper --terrains ${N_S:-200} --seed 2 \
+    --out $OUT/tracking_paper --no-progress 2>&1 | grep -v "it/s\]$" | tail -30
+  ;;
+ablation)
+  [ -n "$B" ] && paper "$B"
+  sed -i "s/^terrains = .*/terrains = ${N_A:-200}/" sweeps/${SWEEP:-ablation}.toml
+  timed timeout ${T_A:-560} $M sweep ${SWEEP:-ablation} --setup ${SETUP:-paper} \
+    --out $OUT/${SWEEP:-ablation}_${SETUP:-paper} --no-progress 2>&1 | grep -v "it/s\]$" | tail -60
   ;;
 esac
