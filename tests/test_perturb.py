@@ -189,3 +189,38 @@ def test_threshold_scale_changes_the_contact_detection():
     np.testing.assert_allclose(p.ft_threshold_scale, [0.5, 1.0])
     np.testing.assert_allclose(p.qp_friction_scale, [1.0, 1.0])
     np.testing.assert_array_equal(p.noise_seed, [3 * 1_000_003, 3 * 1_000_003 + 1])
+
+
+def _synthetic(n: int, flip: str | None = None) -> pd.DataFrame:
+    """FF fails on the first half of n terrains, HS and the HAC variants always succeed;
+    under ``flip`` HS fails everywhere."""
+    rows = []
+    for pert in ("nominal", "bad") if flip else ("nominal",):
+        for t in range(n):
+            ff = t >= n // 2
+            hs = pert != "bad"
+            for v, ok in (("FF", ff), ("HS", hs), ("FF+HAC", True), ("HS+HAC", True)):
+                g = "proposed" if "+" in v else "none"
+                rows.append({"experiment": "exp2", "variant": v, "gains": g, "success": ok,
+                             "trial": t, "terrain_id": f"0:{t}", "perturbation": pert})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def test_sensitivity_verdicts_follow_the_intervals_and_the_paired_test(tmp_path):
+    from mjx_landing.analysis import sensitivity
+
+    t = sensitivity.sensitivity_table(_synthetic(40, flip="bad"))
+    row = t.set_index(["perturbation", "a", "b"])
+    assert row.loc[("nominal", "HS", "FF"), "verdict"] == "holds"
+    assert row.loc[("nominal", "HS", "FF"), "diff"] == pytest.approx(0.5)
+    assert row.loc[("bad", "HS", "FF"), "verdict"] == "reversed"
+    # The change is paired on the same terrains: HS went from +0.5 to -0.5 against FF.
+    assert row.loc[("bad", "HS", "FF"), "change"] == pytest.approx(-1.0)
+    assert row.loc[("bad", "HS", "FF"), "change_hi"] < 0
+    assert row.loc[("nominal", "HS+HAC", "FF+HAC"), "verdict"] == "not shown"  # both always
+    # One terrain: a bootstrap point, not evidence.
+    one = sensitivity.sensitivity_table(_synthetic(2))
+    assert set(one["verdict"]) == {"not shown"}
+    paths = sensitivity.write_sensitivity(tmp_path, _synthetic(40, flip="bad"))
+    md = paths[0].read_text()
+    assert "reversed under bad" in md and {p.name for p in paths} >= {"sensitivity.png"}

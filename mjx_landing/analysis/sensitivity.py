@@ -7,7 +7,9 @@ A conclusion is a paired comparison of two variants on the same terrains
 under a perturbation is the difference of the success ratios, a - b, over the terrains
 both walked, with a 95 % percentile interval from a bootstrap over terrains and the exact
 McNemar p of the discordant terrains. The conclusion *holds* where the interval lies above
-0, is *reversed* where it lies below, and is *not shown* otherwise. Each cell also gives
+0 and p < 0.05, is *reversed* where it lies below 0 and p < 0.05, and is *not shown*
+otherwise (a bootstrap over one or two terrains gives a point, not an interval: the
+McNemar p keeps such a table from claiming anything). Each cell also gives
 the change of the effect against the nominal (the same terrain draws: paired), with its
 interval, so a perturbation that weakens a conclusion without reversing it shows.
 A HAC variant is taken at the first gain set of the results.
@@ -44,7 +46,9 @@ def _success_matrix(d: pd.DataFrame, variant: str, gains: str | None) -> pd.Seri
     return g.groupby("trial")["success"].first().astype(bool)
 
 
-def _verdict(lo: float, hi: float) -> str:
+def _verdict(lo: float, hi: float, p: float, alpha: float) -> str:
+    if p >= alpha:  # too few discordant terrains, whatever the bootstrap says
+        return "not shown"
     return "holds" if lo > 0 else "reversed" if hi < 0 else "not shown"
 
 
@@ -92,7 +96,7 @@ def sensitivity_table(
                     "n_pairs": int(both.size), "rate_a": float(sa[both].mean()),
                     "rate_b": float(sb[both].mean()), "diff": float(np.nanmean(x)),
                     "lo": float(lo), "hi": float(hi), "p_value": mc.p_value,
-                    "verdict": _verdict(lo, hi),
+                    "verdict": _verdict(lo, hi, mc.p_value, alpha),
                     "change": np.nan, "change_lo": np.nan, "change_hi": np.nan,
                 }  # fmt: skip
                 if pert == NOMINAL:
@@ -183,8 +187,8 @@ def write_sensitivity(
         "",
         "How to read: each cell is the difference of the success ratios of the two variants "
         "(a - b) over the terrains both walked, with its 95 % bootstrap interval over "
-        "terrains, and the verdict: *holds* (the interval is above 0), *not shown* (it "
-        "holds 0), *reversed* (below 0). Under a perturbation, *change* is the effect minus "
+        "terrains, and the verdict: *holds* (the interval is above 0 and the exact McNemar "
+        "p < 0.05), *reversed* (below 0, p < 0.05), *not shown* (otherwise). Under a perturbation, *change* is the effect minus "
         "the nominal's on the same terrains, with its interval. Perturbations: "
         "`config.perturbations` (docs/sensitivity.md).",
         "",
