@@ -70,8 +70,8 @@ def sensitivity_table(
     gain = hac_gains[0] if hac_gains else None
     rng = np.random.default_rng(seed)
     rows = []
-    perts = [NOMINAL] + sorted(p for p in d["perturbation"].unique() if p != NOMINAL)
-    perts = [p for p in perts if p in set(d["perturbation"])]
+    # The nominal first, then the sweep's order (its jobs list them in the file's order).
+    perts = sorted(dict.fromkeys(d["perturbation"]), key=lambda p: p != NOMINAL)
     for exp in sorted(d["experiment"].unique(), key=stats.natural_key):
         de = d[d["experiment"] == exp]
         trials = np.unique(de["trial"].to_numpy())
