@@ -440,3 +440,243 @@ def test_cli_errors(tmp_path):
     f.write_text("")
     with pytest.raises(InvalidConfig, match="not a directory"):
         doe_cli.cmd_doe(parse(["--points", "8", "--out", str(f)]))
+
+
+# --------------------------------------------------------------------------- s50 response
+
+#: The ladder of the synthetic s50 tests: 0 .. 3.5 in steps of 0.5.
+S50_LEVELS = np.round(np.arange(8) * 0.5, 4)
+S50_SEV = {f"s{s:g}": float(s) for s in S50_LEVELS}
+
+
+def s50_config(**analysis) -> doe.DoeConfig:
+    return doe.config_from_dict(
+        small_config(analysis={"response": "s50", **analysis}), source="test"
+    )
+
+
+def test_s50_config_fields_and_overrides(tmp_path):
+    c = doe.load_config()
+    assert (c.response, c.severity_levels, c.max_severity) == ("errors", 6, 3.5)
+    assert not c.is_s50 and "response" not in c.to_dict()["analysis"]  # meta as before
+    s = s50_config(levels=4, max_severity=2.0)
+    assert (s.response, s.severity_levels, s.max_severity) == ("s50", 4, 2.0)
+    a = s.to_dict()["analysis"]
+    assert (a["response"], a["levels"], a["max_severity"]) == ("s50", 4, 2.0)
+    f = tmp_path / "d.toml"
+    f.write_text(
+        'name = "d"\n[factors]\nb1 = [54.0, 300.0]\n'
+        '[analysis]\nresponse = "s50"\nlevels = 5\nmax_severity = 3.0\n'
+    )
+    assert doe.load_config(f).severity_levels == 5
+    o = doe.load_config(f, levels=3, max_severity=1.5)  # the flags override the file
+    assert (o.response, o.severity_levels, o.max_severity) == ("s50", 3, 1.5)
+    assert doe.load_config(f, response="errors").response == "errors"
+    assert doe.load_config(response="s50").severity_levels == 6
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"analysis": {"response": "margin"}}, "response must be one of errors, s50"),
+        ({"analysis": {"response": "s50", "levels": 1}}, "levels .* within 2..64"),
+        ({"analysis": {"response": "s50", "levels": 65}}, "levels .* within 2..64"),
+        ({"analysis": {"response": "s50", "levels": 2.5}}, "levels .* within 2..64"),
+        ({"analysis": {"response": "s50", "max_severity": 0.0}}, "max_severity .* \\(0, 10\\]"),
+        ({"analysis": {"response": "s50", "max_severity": 11}}, "max_severity .* \\(0, 10\\]"),
+        ({"analysis": {"response": "s50", "max_severity": "x"}}, "max_severity"),
+    ],
+)
+def test_s50_config_errors(kw, match):
+    with pytest.raises(InvalidConfig, match=match) as e:
+        doe.config_from_dict(small_config(**kw), source="t.toml")
+    assert "t.toml: [analysis]" in one_sentence(e)
+
+
+def test_s50_flag_errors():
+    for kw, match in (
+        ({"response": "bogus"}, "--response must be one of"),
+        ({"response": "s50", "levels": 0}, "--levels .* within 2..64"),
+        ({"response": "s50", "max_severity": -1.0}, "--max-severity must be"),
+        ({"levels": 4}, "--levels set\\(s\\) the severity ladder .* add --response s50"),
+        ({"max_severity": 2.0}, "--max-severity set"),
+    ):
+        with pytest.raises(InvalidConfig, match=match) as e:
+            doe.config_from_dict(small_config(), source="t", **kw)
+        one_sentence(e)
+
+
+def test_s50_design_spec_is_the_margin_ladder_on_the_same_terrains():
+    from mjx_landing.cli import margin as margin_cli
+
+    c = s50_config(levels=4, max_severity=3.0)
+    X = doe.make_design(c, "lhs", 5)
+    spec = doe.design_spec(c, X, terrains=3, seed=2, batch=10)
+    assert [e.name for e in spec.experiments] == ["s0", "s1", "s2", "s3"]
+    assert [e.overrides_dict["severity"] for e in spec.experiments] == [0.0, 1.0, 2.0, 3.0]
+    assert {e.terrain for e in spec.experiments} == {"exp2"}  # same preset: same draws
+    assert len({e.overrides_dict["tile_thickness"] for e in spec.experiments}) == 1
+    assert spec.mix_experiments  # one program for all levels: chunks may mix them
+    args = argparse.Namespace(
+        variants=["HS+HAC"], levels=4, max_severity=3.0, seed=2, terrain="exp2", gains=None,
+        chunk_size=None, setup=None, layout=None,
+    )  # fmt: skip
+    m = margin_cli.margin_spec(args, 3)
+    assert [(e.name, e.overrides_dict) for e in m.experiments] == [
+        (e.name, e.overrides_dict) for e in spec.experiments
+    ]
+    jobs = campaign.expand(spec)
+    assert len(jobs) == 5 * 3 * 4
+    cells = jobs.groupby(["experiment", "trial"])["gains"].nunique()
+    assert len(cells) == 4 * 3 and (cells == 5).all()  # every point, terrain and level
+    assert set(jobs["seed"]) == {2}
+    cs = doe.confirm_spec(c, dict(zip(GAIN_KEYS, [1.0] * 9, strict=True)), 2, seed=2)
+    assert [e.name for e in cs.experiments] == [e.name for e in spec.experiments]
+    assert cs.seed == 2 + c.confirm_seed_offset
+    plain = doe.design_spec(doe.config_from_dict(small_config()), X, 3, 2, 10)
+    assert [e.name for e in plain.experiments] == ["exp2"] and not plain.mix_experiments
+
+
+def synthetic_design(cfg: doe.DoeConfig, X: np.ndarray, s50_of, terrains: int = 4):
+    """design_results-like rows: every point, terrain and level of S50_SEV, success =
+    level < s50_of(point index, x) on every terrain."""
+    g = doe.coded_to_gains(cfg, X)
+    names = doe.point_names(len(X))
+    rows = []
+    for i, name in enumerate(names):
+        s50 = s50_of(i, X[i])
+        for exp, s in S50_SEV.items():
+            for t in range(terrains):
+                row = {"point": i, "gains": name, "variant": "HS+HAC", "experiment": exp}
+                row.update(trial=t, success=bool(s < s50), **g.iloc[i].to_dict())
+                row.update({f"x_{f}": X[i, j] for j, f in enumerate(cfg.factor_names)})
+                rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def test_point_s50_recovers_known_margins():
+    c = s50_config(levels=8)
+    X = doe.make_design(c, "lhs", 5, seed=3)
+    true = [0.7, 1.7, 2.2, 9.0, -1.0]  # 9: never below 50 %; -1: never succeeds
+    df = synthetic_design(c, X, lambda i, x: true[i])
+    P = doe.point_s50(df, c, S50_SEV, n_boot=100)
+    assert list(P["name"]) == doe.point_names(5) and len(P) == 5
+    for i, s in enumerate(true[:3]):
+        lo, hi = S50_LEVELS[S50_LEVELS < s].max(), S50_LEVELS[S50_LEVELS > s].min()
+        assert lo < P["s50"].iloc[i] < hi, (i, P["s50"].iloc[i])
+        assert pd.isna(P["censored"].iloc[i])
+        assert P["s50_lo"].iloc[i] <= P["s50"].iloc[i] <= P["s50_hi"].iloc[i]
+    assert P["censored"].iloc[3] == "above" and P["s50"].iloc[3] == 3.5
+    assert P["censored"].iloc[4] == "below" and P["s50"].iloc[4] == 0.0
+    assert (P["n"] == 8 * 4).all() and P["k"].iloc[3] == 32 and P["k"].iloc[4] == 0
+    np.testing.assert_allclose(P[["x_b1", "x_b3", "x_k1"]].to_numpy(), X)
+
+
+def s50_points(cfg, X, s50, censored=None) -> pd.DataFrame:
+    P = pd.concat(
+        [doe.coded_to_gains(cfg, X), pd.DataFrame(X, columns=[f"x_{f}" for f in cfg.factor_names])],
+        axis=1,
+    )
+    P["name"] = doe.point_names(len(X))
+    P["s50"] = s50
+    P["s50_lo"], P["s50_hi"] = P["s50"] - 0.1, P["s50"] + 0.1
+    P["censored"] = censored if censored is not None else [None] * len(X)
+    return P
+
+
+def test_recommend_s50_maximizes_the_predicted_margin():
+    c = s50_config()
+    X = doe.make_design(c, "lhs", 24, seed=4)
+    s50 = 2.0 - 1.5 * (X[:, 0] - 0.4) ** 2  # a known function of b1 only, peak at 0.4
+    surface = doe.fit_s50_surface(s50_points(c, X, s50), c)
+    assert surface.model.method.startswith("OLS of s50") and surface.model.r2 > 0.999
+    np.testing.assert_allclose(surface.model.predict(X), s50, atol=1e-6)
+    rec = doe.recommend_s50(surface, c, X, seed=4)
+    assert rec.coded["b1"] == pytest.approx(0.4, abs=0.05)
+    assert rec.predicted["s50"] == pytest.approx(2.0, abs=0.01)
+    assert rec.predicted["s50"] >= rec.proposed_predicted["s50"]
+    assert "MAXIMIZES the predicted s50" in doe.S50_RULE
+    cens = ["above" if v > 1.9 else None for v in s50]
+    capped = doe.fit_s50_surface(s50_points(c, X, np.minimum(s50, 1.9), cens), c)
+    assert capped.n_above == sum(v > 1.9 for v in s50) > 0
+    assert "kept at the bound" in " ".join(capped.notes)
+    # Too few points for a model: the design point with the largest s50.
+    X3 = X[:3]
+    few = s50_points(c, X3, [1.0, 2.5, 2.0])
+    s3 = doe.fit_s50_surface(few, c)
+    assert s3.model.flat
+    r3 = doe.recommend_s50(s3, c, X3, points=few)
+    np.testing.assert_allclose([r3.coded[f] for f in c.factor_names], X3[1], atol=2e-3)
+    assert "largest s50, p001" in " ".join(r3.notes)
+
+
+def test_confirmation_s50_paired_difference():
+    rows = []
+    rng = np.random.default_rng(0)
+    for t in range(12):
+        shift = rng.uniform(-0.2, 0.2)  # a terrain's difficulty, shared by both gain sets
+        for gains, s50 in (("best", 2.3 + shift), ("proposed", 1.3 + shift)):
+            for exp, s in S50_SEV.items():
+                rows.append(
+                    {"experiment": exp, "variant": "HS+HAC", "gains": gains, "trial": t,
+                     "success": bool(s < s50)}
+                )  # fmt: skip
+    conf = doe.compare_confirmation_s50(pd.DataFrame(rows), S50_SEV, seed=1001, n_boot=200)
+    pr = conf.paired
+    assert (pr["a"], pr["b"], pr["n_common"]) == ("best", "proposed", 12)
+    assert pr["diff"] == pytest.approx(1.0, abs=0.3)
+    assert pr["lo"] > 0 and pr["excludes_0"] and pr["p_value"] < 0.05
+    assert set(conf.per_gain["variant"]) == {"best", "proposed"}
+    assert conf.n_terrains == 12 and conf.seed == 1001
+    assert set(conf.levels["severity"]) == set(S50_SEV.values())
+
+
+class FakeS50(Fake):
+    """The fake with success = level < s50(x) (s50 peaks in b1), a terrain shift of +-0.3."""
+
+    def __call__(self, jobs: pd.DataFrame) -> pd.DataFrame:
+        out = super().__call__(jobs)
+        x = doe.gains_to_coded(self.cfg, job_gains(jobs))
+        level = jobs["experiment"].str[1:].astype(float).to_numpy()
+        u = [np.random.default_rng([int(s), int(t)]).uniform(-0.3, 0.3)
+             for s, t in zip(jobs["seed"], jobs["trial"], strict=True)]  # fmt: skip
+        out["success"] = level < 1.8 + 0.8 * x[:, 0] - 0.6 * x[:, 1] ** 2 + np.asarray(u)
+        out["failure_mode"] = np.where(out["success"], None, "fell")
+        return out
+
+
+def test_s50_run_writes_the_margin_report(tmp_path, capsys):
+    c = s50_config(levels=5, max_severity=3.2)
+    run = {"design": "lhs", "points": 12, "terrains": 3, "seed": 1, "batch": 24}
+    doe.run_doe(c, out=tmp_path / "d", run_chunk=FakeS50(c), dry_run=True, **run)
+    assert "at 5 severity levels: 30 rollouts" in capsys.readouterr().out
+    res = doe.run_doe(c, out=tmp_path / "o", run_chunk=FakeS50(c), progress=False, **run)
+    out = tmp_path / "o"
+    df = pd.read_parquet(out / "doe.parquet")
+    assert len(df) == 12 * 3 * 5 and sorted(df["level"].unique()) == [0.0, 0.8, 1.6, 2.4, 3.2]
+    assert {"s50", "s50_lo", "s50_hi", "censored"} <= set(pd.read_csv(out / "responses.csv"))
+    assert res.recommendation.coded["b1"] > 0.5  # s50 grows with b1
+    assert isinstance(res.confirm, doe.S50Confirm) and res.confirm.n_terrains == 3
+    for name in ("doe_s50.png", "doe_interactions_s50.png", "confirm.csv", "best_gains.toml"):
+        assert (out / name).is_file(), name
+    md = (out / "doe.md").read_text()
+    for s in ("response: **s50**", "## s50 per design point", "MAXIMIZES the predicted s50",
+              "s50(best) - s50(proposed)", "doe_s50.png"):  # fmt: skip
+        assert s in md, s
+    summary = json.loads((out / "doe.json").read_text())
+    assert summary["response"] == "s50" and summary["severity_levels"] == [0, 0.8, 1.6, 2.4, 3.2]
+    d = summary["confirm"]["diff_best_minus_proposed"]
+    assert d["lo"] <= d["diff"] <= d["hi"]
+    assert "maximize the predicted s50" in (out / "best_gains.toml").read_text()
+
+
+def test_s50_cli_flags(tmp_path, capsys):
+    argv = ["--response", "s50", "--levels", "3", "--max-severity", "2", "--points", "4",
+            "--terrains", "2", "--out", str(tmp_path / "o"), "--dry-run"]  # fmt: skip
+    assert doe_cli.cmd_doe(parse(argv)) == 0
+    text = capsys.readouterr().out
+    assert "3 experiment(s) (s0, s1, s2)" in text and "at 3 severity levels" in text
+    with pytest.raises(InvalidConfig, match="add --response s50") as e:
+        doe_cli.cmd_doe(parse(["--levels", "3", "--points", "4", "--out", str(tmp_path / "p")]))
+    one_sentence(e)
+    assert not (tmp_path / "o").exists() and not (tmp_path / "p").exists()

@@ -36,7 +36,7 @@ the variants' s50 differences are paired on the ground they walked. Percentile i
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from itertools import combinations
 from pathlib import Path
@@ -66,8 +66,39 @@ __all__ = [
     "margin_table",
     "plot_margin",
     "results_frame",
+    "severity_ladder",
+    "severity_levels",
     "write_margin",
 ]
+
+
+def severity_levels(k: int, s_max: float) -> list[float]:
+    """K severities evenly spaced over [0, s_max], rounded to 4 decimals (their labels)."""
+    return [round(s_max * i / (k - 1), 4) for i in range(k)]
+
+
+def severity_ladder(terrain: str, k: int, s_max: float, load: Callable) -> list[dict]:
+    """The experiments of a margin run: one per level of :func:`severity_levels`, named
+    ``s<level>``, all on the preset ``terrain`` (same name: the same random draws) with
+    overrides ``severity`` and one common ``tile_thickness``.
+
+    Every level keeps the same tile geometry, so one compiled program runs them all: the
+    preset's thickness, or more where the highest level's draws need it (its
+    ``min_thickness()`` + 5 mm). ``load(terrain, overrides)`` reads a preset with
+    overrides (`mjx_landing.plant.terrain.preset.load_with_overrides`; passed in because
+    this module reads tables only).
+    """
+    ss = severity_levels(k, s_max)
+    top = load(terrain, {"severity": ss[-1], "tile_thickness": 10.0})
+    thick = max(load(terrain, None).tile_thickness, top.min_thickness() + 0.005)
+    return [
+        {
+            "name": f"s{s:g}",
+            "terrain": terrain,
+            "overrides": {"severity": s, "tile_thickness": round(thick, 4)},
+        }
+        for s in ss
+    ]
 
 
 def results_frame(df: pd.DataFrame, severities: Mapping[str, float]) -> pd.DataFrame:

@@ -188,7 +188,8 @@ def write_sensitivity(
         "How to read: each cell is the difference of the success ratios of the two variants "
         "(a - b) over the terrains both walked, with its 95 % bootstrap interval over "
         "terrains, and the verdict: *holds* (the interval is above 0 and the exact McNemar "
-        "p < 0.05), *reversed* (below 0, p < 0.05), *not shown* (otherwise). Under a perturbation, *change* is the effect minus "
+        "p < 0.05), *reversed* (below 0, p < 0.05), *not shown* (otherwise). Under a "
+        "perturbation, *change* is the effect minus "
         "the nominal's on the same terrains, with its interval. Perturbations: "
         "`config.perturbations` (docs/sensitivity.md).",
         "",

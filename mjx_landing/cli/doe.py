@@ -77,6 +77,21 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="named setup the rollouts run under (sweeps/setups/: default, paper) or FILE.toml "
         "(default: default)",
     )  # fmt: skip
+    p.add_argument(
+        "--response", default=None,
+        help="what the DOE models: errors (success GLM and error surfaces) or s50 (the "
+        "robustness margin over a severity ladder, as mjx-landing margin) (default: the "
+        "config's [analysis] response, else errors)",
+    )  # fmt: skip
+    p.add_argument(
+        "--levels", type=int, default=None,
+        help="s50: severity levels K, 2..64 (default: the config's [analysis] levels, else 6)",
+    )  # fmt: skip
+    p.add_argument(
+        "--max-severity", type=float, default=None,
+        help="s50: highest severity, levels evenly spaced from 0, (0, 10] (default: the "
+        "config's [analysis] max_severity, else 3.5)",
+    )  # fmt: skip
     p.add_argument("--dry-run", action="store_true", help="print the plan, run nothing")
     p.add_argument(
         "--estimate",
@@ -114,7 +129,14 @@ def cmd_doe(args: argparse.Namespace) -> int:
     Raises :class:`InvalidConfig` (one sentence) for bad input.
     """
     design = _check_args(args)
-    cfg = doe.load_config(args.config, terrain=args.terrain, variant=args.variant)
+    cfg = doe.load_config(
+        args.config,
+        terrain=args.terrain,
+        variant=args.variant,
+        response=args.response,
+        levels=args.levels,
+        max_severity=args.max_severity,
+    )
     if args.setup is not None:
         cfg = dataclasses.replace(cfg, setup=args.setup)
     out = Path(args.out)
@@ -166,11 +188,15 @@ def cmd_doe(args: argparse.Namespace) -> int:
     assert res is not None
     rec = res.recommendation
     print("recommended gains: " + ", ".join(f"{k} = {rec.gains[k]:.4g}" for k in doe.GAIN_KEYS))
-    print(
-        f"predicted success {rec.predicted['success']:.3f} (proposed "
-        f"{rec.proposed_predicted['success']:.3f})"
-    )
-    if res.confirm is not None:
+    key = "s50" if cfg.is_s50 else "success"
+    print(f"predicted {key} {rec.predicted[key]:.3f} (proposed {rec.proposed_predicted[key]:.3f})")
+    if isinstance(res.confirm, doe.S50Confirm):
+        pr = res.confirm.paired
+        print(
+            f"confirmation: s50(best) - s50(proposed) = {pr['diff']:+.3f} "
+            f"[{pr['lo']:+.3f}, {pr['hi']:+.3f}], p = {pr['p_value']:.3g}"
+        )
+    elif res.confirm is not None:
         print(f"confirmation: {res.confirm.mcnemar}")
     print("wrote " + ", ".join(str(p) for p in res.files.values()))
     return 0

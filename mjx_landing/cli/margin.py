@@ -47,12 +47,15 @@ def add_parser(subparsers) -> None:
 
 def levels(k: int, s_max: float) -> list[float]:
     """K severities evenly spaced over [0, s_max], rounded to 4 decimals (their labels)."""
-    return [round(s_max * i / (k - 1), 4) for i in range(k)]
+    from mjx_landing.analysis import margin
+
+    return margin.severity_levels(k, s_max)
 
 
 def margin_spec(args: argparse.Namespace, terrains: int):
     """The margin's sweep: one experiment per severity level, all on the same terrains
     (same preset name: the same random draws), tiles thick enough for the highest level."""
+    from mjx_landing.analysis import margin
     from mjx_landing.campaign import spec
     from mjx_landing.config.gains import gain_set_arg
     from mjx_landing.plant.terrain import preset as preset_lib
@@ -60,15 +63,9 @@ def margin_spec(args: argparse.Namespace, terrains: int):
     base = {"experiments": [{"name": "e", "terrain": args.terrain}]}
     common.setup_overrides(args, None, base, {})  # --layout picks the preset
     terrain = base["experiments"][0]["terrain"]
-    ss = levels(args.levels, args.max_severity)
-    top = preset_lib.load_with_overrides(terrain, {"severity": ss[-1], "tile_thickness": 10.0})
-    # Every level keeps the same tile geometry (one compiled program for all of them).
-    thick = max(preset_lib.load_preset(terrain).tile_thickness, top.min_thickness() + 0.005)
-    exps = [
-        {"name": f"s{s:g}", "terrain": terrain,
-         "overrides": {"severity": s, "tile_thickness": round(thick, 4)}}
-        for s in ss
-    ]  # fmt: skip
+    exps = margin.severity_ladder(
+        terrain, args.levels, args.max_severity, preset_lib.load_with_overrides
+    )
     d = {
         "name": "margin",
         "description": f"Success against severity on {terrain} (robustness margin s50).",

@@ -29,6 +29,7 @@ __all__ = [
     "GAIN_KEYS",
     "MODEL_KINDS",
     "RESPONSES",
+    "RESPONSE_KINDS",
     "DoeConfig",
     "Factor",
     "config_from_dict",
@@ -52,6 +53,13 @@ DEFAULT_WEIGHTS: dict[str, float] = {
     "zmp_error_rms_m": 1.0,
     "impact_peak_force_n": 0.5,
 }
+#: What the DOE models (``[analysis] response``, ``--response``): ``errors``, the success
+#: GLM and the error surfaces; ``s50``, the robustness margin (`mjx_landing.analysis.margin`)
+#: over a severity ladder.
+RESPONSE_KINDS: tuple[str, ...] = ("errors", "s50")
+#: Bounds of the severity ladder (as ``mjx-landing margin`` checks them).
+MAX_LEVELS = 64
+MAX_SEVERITY = 10.0
 #: Response-surface model kinds, richest first (``auto`` picks the first estimable one).
 MODEL_KINDS: tuple[str, ...] = ("quadratic", "pure-quadratic", "interaction", "linear")
 #: ``[design] ccd_face`` values and the ``face`` argument of ``pyDOE3.ccdesign``.
@@ -71,7 +79,16 @@ _TOP_KEYS = (
     "confirm",
 )
 _DESIGN_KEYS = ("levels", "center_points", "resolution", "ccd_face")
-_ANALYSIS_KEYS = ("model", "success_tolerance", "candidates", "ridge_alpha", "weights")
+_ANALYSIS_KEYS = (
+    "model",
+    "success_tolerance",
+    "candidates",
+    "ridge_alpha",
+    "weights",
+    "response",
+    "levels",
+    "max_severity",
+)
 _CONFIRM_KEYS = ("seed_offset",)
 #: Characters a label may not hold (see `validate.NAME_RE`), replaced by ``_``.
 _NOT_NAME = re.compile(r"[^A-Za-z0-9_.+-]")
@@ -124,6 +141,12 @@ class DoeConfig:
     ridge_alpha: float = 0.05
     weights: tuple[tuple[str, float], ...] = tuple(DEFAULT_WEIGHTS.items())
     confirm_seed_offset: int = 1000
+    response: str = "errors"
+    """``errors`` or ``s50`` (:data:`RESPONSE_KINDS`)."""
+    severity_levels: int = 6
+    """Levels K of the severity ladder (``s50`` only)."""
+    max_severity: float = 3.5
+    """Highest level of the ladder, levels evenly spaced from 0 (``s50`` only)."""
     setup: str = "default"
     """The named setup the design's rollouts run under (`campaign.setups`; ``--setup``)."""
     source: str = field(default="<dict>", compare=False)
@@ -131,6 +154,10 @@ class DoeConfig:
     @property
     def factor_names(self) -> tuple[str, ...]:
         return tuple(f.name for f in self.factors)
+
+    @property
+    def is_s50(self) -> bool:
+        return self.response == "s50"
 
     @property
     def weights_dict(self) -> dict[str, float]:
@@ -145,6 +172,14 @@ class DoeConfig:
         return _NOT_NAME.sub("_", ref) or "terrain"
 
     def to_dict(self) -> dict[str, Any]:
+        d = self._dict()
+        if self.is_s50:  # the errors run's dict (its sweeps' meta) stays as it was
+            d["analysis"].update(
+                response=self.response, levels=self.severity_levels, max_severity=self.max_severity
+            )
+        return d
+
+    def _dict(self) -> dict[str, Any]:
         return {
             "name": self.name,
             "terrain": self.terrain,
@@ -351,8 +386,45 @@ def _check_weights(w_raw: Any, src: str) -> tuple[tuple[str, float], ...]:
     return tuple(weights.items())
 
 
-def _check_analysis(d: Mapping, src: str) -> dict[str, Any]:
-    """``[analysis]``: the model kind, the recommendation rule's settings and weights."""
+def _check_ladder(ana: Mapping, src: str, cli: Mapping[str, Any]) -> dict[str, Any]:
+    """``response``, ``levels`` and ``max_severity`` of ``[analysis]``; ``cli`` holds the
+    flags that override them (``--response``, ``--levels``, ``--max-severity``; None:
+    not given)."""
+
+    def get(key: str, flag: str, default: Any) -> tuple[Any, str]:
+        if cli.get(key) is not None:
+            return cli[key], flag
+        return ana.get(key, default), f"{src}: [analysis] {key}"
+
+    response, where = get("response", "--response", "errors")
+    if response not in RESPONSE_KINDS:
+        raise InvalidConfig(
+            f"{where} must be one of {', '.join(RESPONSE_KINDS)}, got {response!r}."
+        )
+    levels, where = get("levels", "--levels", 6)
+    if not is_int(levels) or not 2 <= levels <= MAX_LEVELS:
+        raise InvalidConfig(
+            f"{where} (severity levels) must be an integer within 2..{MAX_LEVELS}, got {levels!r}."
+        )
+    s_max, where = get("max_severity", "--max-severity", 3.5)
+    if not is_finite(s_max) or not 0.0 < s_max <= MAX_SEVERITY:
+        raise InvalidConfig(
+            f"{where} must be a number within (0, {MAX_SEVERITY:g}], got {s_max!r}."
+        )
+    if response != "s50":
+        flags = [f for k, f in (("levels", "--levels"), ("max_severity", "--max-severity"))
+                 if cli.get(k) is not None]  # fmt: skip
+        if flags:
+            raise InvalidConfig(
+                f"{' and '.join(flags)} set(s) the severity ladder of the s50 response; add "
+                "--response s50 or drop it."
+            )
+    return {"response": response, "severity_levels": int(levels), "max_severity": float(s_max)}
+
+
+def _check_analysis(d: Mapping, src: str, cli: Mapping[str, Any]) -> dict[str, Any]:
+    """``[analysis]``: the model kind, the recommendation rule's settings and weights, the
+    response and its severity ladder."""
     ana = _table(d, "analysis", _ANALYSIS_KEYS, src)
     model = ana.get("model", "auto")
     if model not in ("auto", *MODEL_KINDS):
@@ -378,6 +450,7 @@ def _check_analysis(d: Mapping, src: str) -> dict[str, Any]:
         "candidates": int(cand),
         "ridge_alpha": float(ridge),
         "weights": _check_weights(ana.get("weights", DEFAULT_WEIGHTS), src),
+        **_check_ladder(ana, src, cli),
     }
 
 
@@ -395,8 +468,12 @@ def config_from_dict(
     *,
     terrain: str | None = None,
     variant: str | None = None,
+    response: str | None = None,
+    levels: int | None = None,
+    max_severity: float | None = None,
 ) -> DoeConfig:
-    """Validate a DOE config (the TOML's content); ``terrain``/``variant`` override it.
+    """Validate a DOE config (the TOML's content); ``terrain``, ``variant``, ``response``,
+    ``levels`` and ``max_severity`` (the command's flags; None: not given) override it.
 
     Raises :class:`InvalidConfig` with one sentence naming ``source``, the key and the fix.
     """
@@ -406,7 +483,8 @@ def config_from_dict(
     kw.update(_check_walk(d, src, variant))
     kw.update(_check_gains(d, src))
     kw.update(_check_design(d, src))
-    kw.update(_check_analysis(d, src))
+    cli = {"response": response, "levels": levels, "max_severity": max_severity}
+    kw.update(_check_analysis(d, src, cli))
     kw.update(_check_confirm(d, src))
     return DoeConfig(**kw, source=src)
 
@@ -430,12 +508,27 @@ def _resolve_config(ref: str | Path | None) -> Path:
 
 
 def load_config(
-    path: str | Path | None = None, *, terrain: str | None = None, variant: str | None = None
+    path: str | Path | None = None,
+    *,
+    terrain: str | None = None,
+    variant: str | None = None,
+    response: str | None = None,
+    levels: int | None = None,
+    max_severity: float | None = None,
 ) -> DoeConfig:
-    """Read and validate a DOE config (a path, a name in ``sweeps/``, default ``doe``)."""
+    """Read and validate a DOE config (a path, a name in ``sweeps/``, default ``doe``);
+    the keywords override it as in :func:`config_from_dict`."""
     p = _resolve_config(path)
     if not p.is_file():
         raise InvalidConfig(f"DOE config {p} does not exist; give the path of a .toml file.")
     data = read_toml(p, "DOE config")
     data.setdefault("name", _NOT_NAME.sub("_", p.stem) or "doe")
-    return config_from_dict(data, str(p), terrain=terrain, variant=variant)
+    return config_from_dict(
+        data,
+        str(p),
+        terrain=terrain,
+        variant=variant,
+        response=response,
+        levels=levels,
+        max_severity=max_severity,
+    )

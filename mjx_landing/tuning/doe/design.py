@@ -4,7 +4,10 @@ Coding: factor ``x = -1`` at the low end of its range, ``+1`` at the high end, `
 the geometric mean (log units, `Factor`). Designs come from maintained libraries, all
 seeded: ``scipy.stats.qmc`` (``lhs``, ``sobol``) and ``pyDOE3`` (``factorial``,
 ``fracfact``, ``ccd``). Every design point becomes an inline gain set (``p000``, ...) of
-one `mjx_landing.campaign.SweepSpec`, so that every point walks the same terrains.
+one `mjx_landing.campaign.SweepSpec`, so that every point walks the same terrains. With
+the ``s50`` response the sweep has one experiment per level of the severity ladder
+(:func:`ladder_experiments`, the ladder of ``mjx-landing margin``), so that every point
+walks the same terrains at every level.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ __all__ = [
     "design_spec",
     "gain_table",
     "gains_to_coded",
+    "ladder_experiments",
     "make_design",
     "point_names",
     "round_sig",
@@ -247,20 +251,39 @@ def _inline(name: str, row: Mapping[str, float]) -> dict[str, Any]:
     }
 
 
+def ladder_experiments(cfg: DoeConfig) -> list[dict[str, Any]]:
+    """The sweeps' experiments: the one terrain preset (``errors``), or one experiment per
+    severity level (``s50``: `mjx_landing.analysis.margin.severity_ladder`, named
+    ``s<level>``, the same preset and so the same draws at every level, one tile
+    thickness for all levels and so one compiled program)."""
+    if not cfg.is_s50:
+        return [{"name": cfg.experiment_name, "terrain": cfg.terrain}]
+    from mjx_landing.analysis import margin
+    from mjx_landing.plant.terrain import preset as preset_lib
+
+    return margin.severity_ladder(
+        cfg.terrain, cfg.severity_levels, cfg.max_severity, preset_lib.load_with_overrides
+    )
+
+
 def _spec(cfg: DoeConfig, name: str, gains: list, terrains: int, seed: int, batch: int, desc: str):
     from mjx_landing import campaign
 
     setup = {} if cfg.setup == "default" else {"setup": cfg.setup}
+    # The ladder's levels share one tile geometry (one program): a chunk may hold rows of
+    # several levels, so that a batch is filled across them.
+    mix = {"mix_experiments": True} if cfg.is_s50 else {}
     return campaign.SweepSpec.from_dict(
         {
             **setup,
+            **mix,
             "name": name,
             "description": desc,
             "seed": seed,
             "terrains": terrains,
             "steps": cfg.steps,
             "chunk_size": batch,
-            "experiments": [{"name": cfg.experiment_name, "terrain": cfg.terrain}],
+            "experiments": ladder_experiments(cfg),
             "variants": [cfg.variant],
             "gains": gains,
             "heel_angles_deg": [cfg.heel_angle_deg],
@@ -277,7 +300,8 @@ def chunk_size_for(batch: int, n_points: int) -> int:
 
 
 def design_spec(cfg: DoeConfig, coded, terrains: int, seed: int, batch: int = 64):
-    """The sweep of the design: one inline gain set per point, all on the same terrains."""
+    """The sweep of the design: one inline gain set per point, all on the same terrains
+    (at every level of the severity ladder with the ``s50`` response)."""
     coded = np.atleast_2d(np.asarray(coded, np.float64))
     check_count(terrains, "--terrains")
     check_count(batch, "--batch")
@@ -288,13 +312,16 @@ def design_spec(cfg: DoeConfig, coded, terrains: int, seed: int, batch: int = 64
         f"DOE over HAC gains {', '.join(cfg.factor_names)}: {len(g)} points x {terrains} "
         f"terrain(s), {cfg.variant} on {cfg.terrain}"
     )
+    if cfg.is_s50:
+        desc += f" at {cfg.severity_levels} severity levels 0..{cfg.max_severity:g} (s50)"
     return _spec(cfg, f"{cfg.name}-design", gains, terrains, seed, batch, desc)
 
 
 def confirm_spec(
     cfg: DoeConfig, best: Mapping[str, float], terrains: int, seed: int, batch: int = 64
 ):
-    """Confirmation sweep: ``best`` (gains m1..k3) vs ``proposed`` on fresh terrains.
+    """Confirmation sweep: ``best`` (gains m1..k3) vs ``proposed`` on fresh terrains (at
+    the design's severity ladder with the ``s50`` response).
 
     ``seed`` is the design's; the terrains use ``seed + cfg.confirm_seed_offset``.
     """

@@ -3,7 +3,9 @@
 Success: a binomial logit GLM (ridge-penalized when the maximum-likelihood fit
 separates, a constant when every rollout succeeded or failed). Errors: quadratic (or
 poorer, as the points allow) OLS models of their logs. The recommendation follows
-:data:`SCALARIZATION`; the trade-off is foot tracking against CoM/ZMP tracking.
+:data:`SCALARIZATION`; the trade-off is foot tracking against CoM/ZMP tracking. With the
+``s50`` response: an OLS model of s50 itself (:func:`fit_s50_surface`) and the
+recommendation of :data:`S50_RULE` (:func:`recommend_s50`).
 """
 
 from __future__ import annotations
@@ -23,17 +25,21 @@ from mjx_landing.tuning.doe.design import coded_to_gains, gains_to_coded, round_
 __all__ = [
     "BODY_RESPONSES",
     "FOOT_RESPONSES",
+    "S50_RULE",
     "SCALARIZATION",
     "FittedModel",
     "Recommendation",
+    "S50Surface",
     "Surface",
     "candidates",
+    "fit_s50_surface",
     "fit_surface",
     "model_front",
     "nondominated",
     "objective",
     "pareto_front",
     "recommend",
+    "recommend_s50",
     "trade_off_point",
 ]
 
@@ -46,6 +52,16 @@ SCALARIZATION = (
     "response surface of error j, ref_j the median of its per-point means over the design "
     "and w_j the weights of [analysis.weights]. Gains are then rounded to 4 significant "
     "digits."
+)
+#: How the recommendation is chosen with the ``s50`` response (also written into doe.md).
+S50_RULE = (
+    "Fit an OLS surface of the per-point s50 itself (not its log: a point that fails "
+    "already at the lowest level has s50 = 0) in the coded factors; a censored s50 (success "
+    ">= 50 % up to the highest level, or < 50 % already at the lowest) is kept at that "
+    "bound, so the surface understates the margin of points censored above. Among "
+    "candidate gains inside the factor ranges (a scrambled Sobol set of coded points plus "
+    "the design points and the centre), pick the one that MAXIMIZES the predicted s50. "
+    "Gains are then rounded to 4 significant digits."
 )
 #: The foot tracking errors of the trade-off (its x axis).
 FOOT_RESPONSES: tuple[str, ...] = ("foot_z_error_m", "foot_z_vel_error_mps")
@@ -112,8 +128,9 @@ def _choose_kind(X: np.ndarray, wanted: str) -> tuple[str, list[str]]:
 class FittedModel:
     """A fitted response surface in the coded factors.
 
-    ``link``: ``"logit"`` (success probability) or ``"log"`` (error response). ``method``
-    says how it was fitted; ``notes`` what went wrong, in words.
+    ``link``: ``"logit"`` (success probability), ``"log"`` (error response) or
+    ``"identity"`` (s50). ``method`` says how it was fitted; ``notes`` what went wrong, in
+    words.
     """
 
     response: str
@@ -135,6 +152,8 @@ class FittedModel:
         eta = _matrix(X, self.terms) @ self.params
         if self.link == "logit":
             return 1.0 / (1.0 + np.exp(-np.clip(eta, -50, 50)))
+        if self.link == "identity":
+            return eta
         return np.exp(np.clip(eta, -700, 700))
 
     def coefficients(self) -> pd.DataFrame:
@@ -452,6 +471,17 @@ def recommend(
     else:
         idx_f = np.flatnonzero(feas)
         best = C[idx_f[int(np.argmin(J[idx_f]))]]
+    return _recommendation_at(
+        cfg, best, lambda X: _predict_all(surface, cfg, X), p_max, len(C), int(feas.sum()), notes
+    )
+
+
+def _recommendation_at(
+    cfg: DoeConfig, best: np.ndarray, predict, p_max: float, n_cand: int, n_feas: int, notes
+) -> Recommendation:
+    """The `Recommendation` at coded point ``best``: gains rounded to 4 significant digits
+    and kept in the ranges, ``predict(X)`` (a dict of predictions at one coded point) there
+    and at ``proposed``, and the range notes."""
     raw = coded_to_gains(cfg, best[None, :]).iloc[0].to_dict()
     gains = {key: round_sig(float(raw[key]), 4) for key in GAIN_KEYS}
     for f in cfg.factors:
@@ -462,14 +492,122 @@ def recommend(
     return Recommendation(
         gains=gains,
         coded={f.name: float(x) for f, x in zip(cfg.factors, xb, strict=True)},
-        predicted=_predict_all(surface, cfg, xb[None, :]),
+        predicted=predict(xb[None, :]),
         proposed_coded={f.name: float(x) for f, x in zip(cfg.factors, xp, strict=True)},
-        proposed_predicted=_predict_all(surface, cfg, xp[None, :]),
+        proposed_predicted=predict(xp[None, :]),
         p_max=p_max,
-        n_candidates=len(C),
-        n_feasible=int(feas.sum()),
+        n_candidates=n_cand,
+        n_feasible=n_feas,
         notes=notes,
     )
+
+
+# --------------------------------------------------------------------------- s50
+
+
+@dataclass
+class S50Surface:
+    """The OLS surface of s50 in the coded factors and what it was fitted from."""
+
+    model: FittedModel
+    s_min: float
+    s_max: float
+    """The lowest and highest tested severity levels (the censoring bounds)."""
+    n_above: int
+    n_below: int
+    """Points whose s50 is censored above (kept at ``s_max``) and below (at ``s_min``)."""
+    notes: list[str]
+
+
+def fit_s50_surface(points: pd.DataFrame, cfg: DoeConfig) -> S50Surface:
+    """OLS of the per-point ``s50`` (:func:`point_s50`'s table) in the coded factors, the
+    richest estimable kind as in :func:`fit_surface`. Censored points are kept at their
+    bound (:data:`S50_RULE`); ``notes`` count them."""
+    import statsmodels.api as sm
+
+    names = cfg.factor_names
+    X = points[[f"x_{f}" for f in names]].to_numpy(np.float64)
+    y = points["s50"].to_numpy(np.float64)
+    cens = points["censored"].where(points["censored"].notna(), None).tolist()
+    n_above = sum(c == "above" for c in cens)
+    n_below = sum(c == "below" for c in cens)
+    s_min, s_max = 0.0, float(cfg.max_severity)
+    notes: list[str] = []
+    if n_above or n_below:
+        notes.append(
+            f"s50: {n_above} point(s) censored above (s50 >= {s_max:g}) and {n_below} below "
+            f"(s50 <= {s_min:g}) are kept at the bound"
+        )
+    if n_above == len(y) and len(y):
+        notes.append(
+            f"s50: every point succeeds >= 50 % up to the highest level {s_max:g}; the "
+            "surface is flat at the bound: raise max_severity (--max-severity) to rank them"
+        )
+    ok = np.isfinite(y)
+    Xo, yo = X[ok], y[ok]
+    kind, kn = _choose_kind(Xo, cfg.model)
+    notes += [f"s50: {n}" for n in kn]
+    terms = _terms(X.shape[1], kind)
+    if yo.size == 0 or np.ptp(yo) == 0.0 or kind == "constant":
+        c = float(yo.mean()) if yo.size else math.nan
+        model = FittedModel(
+            "s50", "constant", [], np.zeros(1), "identity", "constant (mean s50)", int(ok.sum()),
+            names, constant=c,
+        )  # fmt: skip
+        return S50Surface(model, s_min, s_max, n_above, n_below, notes)
+    res = sm.OLS(yo, _matrix(Xo, terms)).fit()
+    r2 = float(res.rsquared) if np.isfinite(res.rsquared) else None
+    model = FittedModel(
+        "s50", kind, terms, np.asarray(res.params, np.float64), "identity",
+        f"OLS of s50 ({kind})", int(ok.sum()), names, r2=r2,
+    )  # fmt: skip
+    return S50Surface(model, s_min, s_max, n_above, n_below, notes)
+
+
+def recommend_s50(
+    surface: S50Surface,
+    cfg: DoeConfig,
+    design_coded,
+    seed: int = 0,
+    points: pd.DataFrame | None = None,
+) -> Recommendation:
+    """Recommended gains by :data:`S50_RULE`: the candidate (as :func:`recommend`'s) with
+    the largest predicted s50. With a flat surface, the design point of ``points`` with
+    the largest s50 (then the largest lower bound), or the centre without ``points``.
+    ``predicted`` holds ``s50``; ``p_max`` is the largest predicted s50 over the
+    candidates."""
+    k = len(cfg.factors)
+    Xd = np.atleast_2d(np.asarray(design_coded, np.float64))
+    C = np.vstack([candidates(k, cfg.candidates, seed), Xd, np.zeros((1, k))])
+    m = surface.model
+    pred = m.predict(C)
+    notes: list[str] = []
+    if m.flat and points is not None and len(points):
+        obs = points[[f"x_{f}" for f in cfg.factor_names]].to_numpy(np.float64)
+        s50 = np.nan_to_num(points["s50"].to_numpy(float), nan=-np.inf)
+        lo = np.nan_to_num(points["s50_lo"].to_numpy(float), nan=-np.inf)
+        i = int(np.lexsort((-lo, -s50))[0])
+        best = obs[i]
+        notes.append(
+            "the s50 surface is flat (too few points, or every s50 equal): recommended "
+            f"the design point with the largest s50, {points['name'].iloc[i]}"
+        )
+    elif m.flat:
+        best = np.zeros(k)
+        notes.append("the s50 surface is flat: recommended the centre of the ranges")
+    else:
+        best = C[int(np.argmax(pred))]
+    p_max = float(np.max(pred)) if np.isfinite(pred).any() else math.nan
+    if math.isfinite(p_max) and p_max > surface.s_max:
+        notes.append(
+            f"the largest predicted s50 ({p_max:.3g}) lies above the highest tested level "
+            f"({surface.s_max:g}): an extrapolation; raise max_severity to measure it"
+        )
+
+    def predict(X):
+        return {"s50": float(m.predict(X)[0])}
+
+    return _recommendation_at(cfg, best, predict, p_max, len(C), len(C), notes)
 
 
 # --------------------------------------------------------------------------- trade-off

@@ -1,5 +1,6 @@
-"""The DOE's figures: main effects, interactions and the foot/balance trade-off (PNG,
-matplotlib's Agg backend, imported only when a figure is drawn)."""
+"""The DOE's figures: main effects, interactions and the foot/balance trade-off, and with
+the ``s50`` response the slices of the s50 surface (PNG, matplotlib's Agg backend,
+imported only when a figure is drawn)."""
 
 from __future__ import annotations
 
@@ -10,10 +11,10 @@ import numpy as np
 import pandas as pd
 
 from mjx_landing.tuning.doe.config import DoeConfig
-from mjx_landing.tuning.doe.fit import Recommendation, Surface
+from mjx_landing.tuning.doe.fit import Recommendation, S50Surface, Surface
 from mjx_landing.tuning.doe.responses import response_label
 
-__all__ = ["plot_interactions", "plot_main_effects", "plot_pareto"]
+__all__ = ["plot_interactions", "plot_main_effects", "plot_pareto", "plot_s50_slices"]
 
 
 def _pyplot():
@@ -163,5 +164,51 @@ def plot_pareto(front: pd.DataFrame, cand: pd.DataFrame | None, rec_xy, path: Pa
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_s50_slices(
+    P: pd.DataFrame, surface: S50Surface, cfg: DoeConfig, rec: Recommendation, path: Path
+) -> Path:
+    """One panel per factor: each design point's s50 with its bootstrap interval (a
+    triangle where it is censored at the ladder's end), the s50 surface along the factor
+    with the others at the centre, and the recommended value."""
+    plt = _pyplot()
+    k = len(cfg.factors)
+    fig, axes = plt.subplots(1, k, figsize=(2.4 * k + 1, 3.0), squeeze=False, sharey=True)
+    grid = np.linspace(-1, 1, 41)
+    cens = P["censored"].where(P["censored"].notna(), "").to_numpy(str)
+    s50 = P["s50"].to_numpy(float)
+    err = np.vstack([s50 - P["s50_lo"].to_numpy(float), P["s50_hi"].to_numpy(float) - s50]).clip(
+        min=0.0
+    )
+    for j, f in enumerate(cfg.factors):
+        ax = axes[0, j]
+        x = P[f"x_{f.name}"].to_numpy(float)
+        ax.errorbar(x, s50, yerr=err, fmt="none", ecolor="0.75", lw=0.8)
+        for c, marker in (("", "o"), ("above", "^"), ("below", "v")):
+            sel = cens == c
+            if sel.any():
+                ax.scatter(x[sel], s50[sel], s=14, c="0.35", marker=marker, lw=0)
+        Xg = np.zeros((grid.size, k))
+        Xg[:, j] = grid
+        ax.plot(grid, surface.model.predict(Xg), "C0", lw=1.5)
+        ax.axvline(rec.coded[f.name], color="C3", ls="--", lw=0.9)
+        for s in (surface.s_min, surface.s_max):
+            ax.axhline(s, color="0.6", ls=":", lw=0.8)
+        if j == 0:
+            ax.set_ylabel("s50 (severity at 50 % success)", fontsize=8)
+        ax.set_xlabel(f"{f.name} coded\n[{f.lo:g} .. {f.hi:g}]", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.locator_params(nbins=4)
+    fig.suptitle(
+        "s50 per design point (grey, 95 % bootstrap CI; triangles: censored at the ladder's\n"
+        "ends, dotted), surface with the other factors at the centre (blue), recommended (red)",
+        fontsize=8,
+    )
+    _adjust(fig, wspace=0.15)
+    fig.subplots_adjust(top=1 - 0.6 / fig.get_size_inches()[1])
+    fig.savefig(path, dpi=100)
     plt.close(fig)
     return path

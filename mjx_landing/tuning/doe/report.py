@@ -1,4 +1,6 @@
-"""``doe.md``: the DOE's report in Markdown, one function per section."""
+"""``doe.md``: the DOE's report in Markdown, one function per section (the ``s50``
+response has its own sections for the points, the surface, the recommendation and the
+confirmation)."""
 
 from __future__ import annotations
 
@@ -13,8 +15,19 @@ import pandas as pd
 from mjx_landing.config.files import write_text
 from mjx_landing.config.gains import GainSet
 from mjx_landing.tuning.doe.config import GAIN_KEYS, RESPONSES, DoeConfig
-from mjx_landing.tuning.doe.fit import SCALARIZATION, Recommendation, Surface
-from mjx_landing.tuning.doe.responses import ConfirmResult, response_label
+from mjx_landing.tuning.doe.fit import (
+    S50_RULE,
+    SCALARIZATION,
+    Recommendation,
+    S50Surface,
+    Surface,
+)
+from mjx_landing.tuning.doe.responses import (
+    S50_N_BOOT,
+    ConfirmResult,
+    S50Confirm,
+    response_label,
+)
 
 __all__ = ["DoeReport", "write_report"]
 
@@ -30,15 +43,15 @@ class DoeReport:
     cfg: DoeConfig
     points: pd.DataFrame
     """Per-point responses (:func:`point_responses`)."""
-    surface: Surface
+    surface: Surface | S50Surface
     rec: Recommendation
-    confirm: ConfirmResult | None
+    confirm: ConfirmResult | S50Confirm | None
     design: str
     design_lib: str
     seed: int
     terrains: int
     front: pd.DataFrame
-    """:func:`pareto_front` of ``points``."""
+    """:func:`pareto_front` of ``points`` (``points`` itself with the ``s50`` response)."""
     plots: list[tuple[str, str]]
     """``(title, file name)`` of each figure."""
     confirm_planned: int
@@ -74,7 +87,19 @@ def _header(r: DoeReport) -> list[str]:
         f"- config: `{cfg.source}`; results: `doe.parquet` (one row per point and rollout), "
         "`design.csv`, `responses.csv`, sweep folders `design/` and `confirm/`",
         f"- fixed gains: {', '.join(f'{k} = {v:g}' for k, v in cfg.fixed)}",
+        *_response_line(cfg),
         "",
+    ]
+
+
+def _response_line(cfg: DoeConfig) -> list[str]:
+    if not cfg.is_s50:
+        return []
+    return [
+        f"- response: **s50**, the robustness margin (terrain severity at 50 % success, "
+        f"`mjx-landing margin`): every point walks every terrain at {cfg.severity_levels} "
+        f"severity levels 0..{cfg.max_severity:g} (1 = the preset's ranges, the same draws "
+        "scaled)"
     ]
 
 
@@ -271,10 +296,168 @@ def _confirmation(r: DoeReport) -> list[str]:
     ]
 
 
+# --------------------------------------------------------------------------- s50
+
+
+def _s50_cell(s50: float, cens: Any) -> str:
+    prefix = {"above": ">= ", "below": "<= "}.get(cens if isinstance(cens, str) else "", "")
+    return "n/a" if not math.isfinite(s50) else f"{prefix}{s50:.3g}"
+
+
+def _s50_points(r: DoeReport) -> list[str]:
+    P = r.points
+    show = pd.DataFrame({"point": P["name"]})
+    for f in r.cfg.factors:
+        show[f.name] = [f"{v:.4g}" for v in P[f.name]]
+    show["success (all levels)"] = [
+        f"{k}/{n} {p:.2f}" for k, n, p in zip(P["k"], P["n"], P["p"], strict=True)
+    ]
+    show["s50"] = [_s50_cell(v, c) for v, c in zip(P["s50"], P["censored"], strict=True)]
+    show["95 % CI"] = [
+        f"[{lo:.3g}, {hi:.3g}]" for lo, hi in zip(P["s50_lo"], P["s50_hi"], strict=True)
+    ]
+    show["method"] = P["method"]
+    lines = [
+        "## s50 per design point",
+        "",
+        "s50 from `mjx_landing.analysis.margin` (logistic fit of success against severity, "
+        "isotonic fallback); `>=` / `<=`: censored at the ladder's highest / lowest level. "
+        f"Interval: 95 % percentile bootstrap over terrains ({S50_N_BOOT} replicates).",
+        "",
+        _md_table(show.head(_MAX_ROWS)),
+    ]
+    if len(show) > _MAX_ROWS:
+        lines.append(f"\n_First {_MAX_ROWS} of {len(show)} points; all in `responses.csv`._")
+    return lines
+
+
+def _s50_surface(r: DoeReport) -> list[str]:
+    surface = r.surface
+    m = surface.model
+    coef = m.coefficients()
+    coef["coef"] = [_fmt(v, "+.4g") for v in coef["coef"]]
+    lines = [
+        "",
+        "## Surface of s50",
+        "",
+        f"{m.method} over {m.n_points} point(s), R^2 = {_fmt(m.r2, '.3f')}; "
+        f"{surface.n_above} point(s) censored above, {surface.n_below} below (kept at the "
+        "bound). Coefficients in the coded factors (severity units):",
+        "",
+        _md_table(coef),
+    ]
+    if surface.notes:
+        lines += ["", "Notes:", ""] + [f"- {n}" for n in surface.notes]
+    return lines
+
+
+def _s50_plots(r: DoeReport) -> list[str]:
+    lines = ["", "## Plots", ""]
+    for title, fname in r.plots:
+        lines += [f"![{title}]({fname})", ""]
+    return lines
+
+
+def _s50_recommendation(r: DoeReport) -> list[str]:
+    rec = r.rec
+    prop = GainSet.preset("proposed").flat()
+    grows = [
+        {
+            "gain": key,
+            "recommended": f"{rec.gains[key]:.4g}",
+            "coded": _fmt(rec.coded.get(key), "+.2f") if key in rec.coded else "fixed",
+            "proposed": f"{prop[key]:.4g}",
+            "proposed coded": _fmt(rec.proposed_coded.get(key), "+.2f")
+            if key in rec.proposed_coded
+            else "",
+        }
+        for key in GAIN_KEYS
+    ]
+    lines = [
+        "## Recommended gains",
+        "",
+        f"Rule: {S50_RULE}",
+        "",
+        f"{rec.n_candidates} candidates; the largest predicted s50 is {_fmt(rec.p_max, '.3g')}.",
+        "",
+        _md_table(pd.DataFrame(grows)),
+        "",
+        f"Predicted s50: recommended {_fmt(rec.predicted.get('s50'), '.3g')}, proposed "
+        f"{_fmt(rec.proposed_predicted.get('s50'), '.3g')}.",
+    ]
+    if rec.notes:
+        lines += [""] + [f"- {n}" for n in rec.notes]
+    lines += [
+        "",
+        "`best_gains.toml` holds the recommended gains: `mjx-landing table2 --gains "
+        "best_gains.toml` runs Table II with them, `mjx-landing margin --gains "
+        "best_gains.toml` their margin.",
+    ]
+    return lines
+
+
+def _s50_confirmation(r: DoeReport) -> list[str]:
+    lines = ["", "## Confirmation run", ""]
+    conf = r.confirm
+    if conf is None and r.confirm_planned:
+        return lines + [
+            "_Not finished yet (running or interrupted): run the same command again to "
+            "finish it; this section is then filled in._"
+        ]
+    if conf is None:
+        return lines + ["_Not run (`--confirm-terrains 0`)._"]
+    assert isinstance(conf, S50Confirm)
+    per = conf.per_gain
+    s50_md = pd.DataFrame(
+        {
+            "gains": per["variant"],
+            "terrains": per["n_terrains"],
+            "s50": [_s50_cell(v, c) for v, c in zip(per["s50"], per["censored"], strict=True)],
+            "95 % CI": [
+                f"[{lo:.3g}, {hi:.3g}]" for lo, hi in zip(per["lo"], per["hi"], strict=True)
+            ],
+            "method": per["method"],
+        }
+    )
+    pr = conf.paired
+    bound = {"lower": ">= ", "upper": "<= ", "none": "? "}.get(pr["bound"] or "", "")
+    wide = conf.levels.pivot(index="severity", columns="variant", values="cell")
+    wide.index = [f"{v:g}" for v in wide.index]
+    wide.index.name = "severity s"
+    wide.columns.name = None
+    return lines + [
+        f"Recommended (`best`) vs `proposed`, {r.cfg.variant}, on {conf.n_terrains} fresh "
+        f"terrain(s) (seed {conf.seed}) at the same {r.cfg.severity_levels} severity levels, "
+        "every terrain walked by both at every level.",
+        "",
+        _md_table(s50_md),
+        "",
+        f"Paired difference s50(best) - s50(proposed) = **{bound}{pr['diff']:+.3g}**, 95 % "
+        f"CI [{pr['lo']:+.3g}, {pr['hi']:+.3g}] (percentile bootstrap over the terrains, the "
+        f"same drawn terrains for both, {conf.n_boot} replicates), bootstrap p = "
+        f"{_fmt(pr['p_value'], '.3g')}; the interval "
+        + ("excludes 0." if pr["excludes_0"] else "includes 0."),
+        "",
+        "Success by level (k/n, ratio [95 % Wilson]):",
+        "",
+        _md_table(wide.reset_index()),
+    ]
+
+
 _SECTIONS = (_header, _factors, _responses, _surfaces, _plots, _recommendation, _confirmation)
+_S50_SECTIONS = (
+    _header,
+    _factors,
+    _s50_points,
+    _s50_surface,
+    _s50_plots,
+    _s50_recommendation,
+    _s50_confirmation,
+)
 
 
 def write_report(path: str | Path, report: DoeReport) -> Path:
     """Write ``doe.md`` (atomically); returns its path."""
-    lines = [line for section in _SECTIONS for line in section(report)]
+    sections = _S50_SECTIONS if report.cfg.is_s50 else _SECTIONS
+    lines = [line for section in sections for line in section(report)]
     return write_text(Path(path), "\n".join(lines) + "\n")

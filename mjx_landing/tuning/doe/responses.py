@@ -1,5 +1,7 @@
 """What the sweeps' result tables say: the design's responses per point and the paired
-comparison of the confirmation run. Tables are read through `mjx_landing.analysis.stats`.
+comparison of the confirmation run. Tables are read through `mjx_landing.analysis.stats`;
+with the ``s50`` response, through `mjx_landing.analysis.margin` (s50 per gain set, its
+terrain-bootstrap interval and the paired difference).
 """
 
 from __future__ import annotations
@@ -18,12 +20,21 @@ from mjx_landing.tuning.doe.config import GAIN_KEYS, RESPONSES, DoeConfig
 from mjx_landing.tuning.doe.design import gains_to_coded, point_names
 
 __all__ = [
+    "S50_N_BOOT",
     "ConfirmResult",
+    "S50Confirm",
     "compare_confirmation",
+    "compare_confirmation_s50",
     "design_results",
+    "margin_rows",
     "point_responses",
+    "point_s50",
     "response_label",
 ]
+
+#: Terrain-bootstrap replicates of every s50 interval (per point and of the confirmation):
+#: fewer than ``mjx-landing margin``'s 2000, so that a design of many points stays quick.
+S50_N_BOOT = 500
 
 _LABELS: dict[str, tuple[str, float]] = {
     "success": ("success ratio", 1.0),
@@ -32,6 +43,7 @@ _LABELS: dict[str, tuple[str, float]] = {
     "com_error_rms_m": ("CoM error RMS [mm]", 1e3),
     "zmp_error_rms_m": ("ZMP error RMS [mm]", 1e3),
     "impact_peak_force_n": ("peak impact force [N]", 1.0),
+    "s50": ("s50 (severity at 50 % success)", 1.0),
 }
 
 
@@ -57,11 +69,15 @@ def _gain_values(df: pd.DataFrame) -> dict[str, np.ndarray]:
     return out
 
 
-def design_results(results: pd.DataFrame, cfg: DoeConfig, coded) -> pd.DataFrame:
+def design_results(
+    results: pd.DataFrame, cfg: DoeConfig, coded, severities: dict[str, float] | None = None
+) -> pd.DataFrame:
     """The design sweep's results with ``point``, gains ``m1``..``k3`` and ``x_<factor>``.
 
     The gains are those the sweep ran (its gain columns, see `_gain_values`); the coded
-    factors are computed from them.
+    factors are computed from them. ``severities`` (experiment -> level, the ``s50``
+    response's ladder) adds the column ``level`` (the severity of the row's experiment;
+    ``severity`` is the sweep's own column, the terrain's highest tile top).
     """
     coded = np.atleast_2d(np.asarray(coded, np.float64))
     names = point_names(len(coded))
@@ -80,7 +96,11 @@ def design_results(results: pd.DataFrame, cfg: DoeConfig, coded) -> pd.DataFrame
     x = np.clip(gains_to_coded(cfg, df), -1.0, 1.0)
     for j, f in enumerate(cfg.factors):
         df[f"x_{f.name}"] = x[:, j]
-    return df.sort_values(["point", "trial"], kind="stable").reset_index(drop=True)
+    order = ["point", "trial"]
+    if severities is not None:
+        df["level"] = df["experiment"].map(dict(severities)).astype(np.float64)
+        order.append("level")
+    return df.sort_values(order, kind="stable").reset_index(drop=True)
 
 
 def point_responses(df: pd.DataFrame, cfg: DoeConfig) -> pd.DataFrame:
@@ -173,3 +193,101 @@ def compare_confirmation(df: pd.DataFrame, variant: str, seed: int = 0) -> Confi
     a, b = a.loc[common], b.loc[common]
     both = a["success"].to_numpy(bool) & b["success"].to_numpy(bool)
     return ConfirmResult(succ, mc, _paired_errors(a, b, both), seed, int(len(common)))
+
+
+# --------------------------------------------------------------------------- s50
+
+
+def margin_rows(df: pd.DataFrame, severities: dict[str, float]) -> pd.DataFrame:
+    """The rows `mjx_landing.analysis.margin` reads (``variant``, ``trial``, ``severity``,
+    ``success``), with ``variant`` the row's gain set (a design point's name, ``best``,
+    ``proposed``): the sweeps run one variant, so the gain set is what is compared."""
+    from mjx_landing.analysis import margin
+
+    m = margin.results_frame(df, severities)
+    m["variant"] = df["gains"].astype(str).to_numpy()
+    return m
+
+
+def point_s50(
+    df: pd.DataFrame,
+    cfg: DoeConfig,
+    severities: dict[str, float],
+    n_boot: int = S50_N_BOOT,
+    seed: int = 0,
+) -> pd.DataFrame:
+    """One row per design point: gains, coded factors, success over every level (k, n,
+    p, Wilson lo/hi) and its s50 (`mjx_landing.analysis.margin.margin_table`): ``s50``,
+    its terrain-bootstrap interval ``s50_lo``, ``s50_hi`` (``n_boot`` replicates, bootstrap
+    seed ``seed``), ``method``, ``censored`` (``"above"``: success >= 50 % up to the
+    highest level, s50 is that level; ``"below"``: < 50 % already at the lowest, s50 is
+    that level; else missing) and ``boot_censored``.
+
+    ``df``: :func:`design_results` of the ladder's sweep; ``severities``: experiment ->
+    level.
+    """
+    from mjx_landing.analysis import margin, stats
+
+    per, _ = margin.margin_table(margin_rows(df, severities), n_boot=n_boot, seed=seed, pairs=[])
+    per = per.set_index("variant")
+    xcols = [f"x_{f}" for f in cfg.factor_names]
+    rows = []
+    for p, g in df.groupby("point", sort=True):
+        name = str(g["gains"].iloc[0])
+        ok = g["success"].astype(bool).to_numpy()
+        k, n = int(ok.sum()), int(len(g))
+        lo, hi = stats.proportion_ci(k, n, method="wilson")
+        r = per.loc[name]
+        cens = r["censored"] if isinstance(r["censored"], str) else None
+        row: dict[str, Any] = {"point": int(p), "name": name}
+        row.update({c: float(g[c].iloc[0]) for c in (*GAIN_KEYS, *xcols)})
+        row.update(k=k, n=n, p=k / n if n else math.nan, lo=lo, hi=hi)
+        row.update(
+            s50=float(r["s50"]),
+            s50_lo=float(r["lo"]),
+            s50_hi=float(r["hi"]),
+            method=str(r["method"]),
+            censored=cens,
+            boot_censored=float(r["boot_censored"]),
+        )
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+@dataclass
+class S50Confirm:
+    """Confirmation at the severity ladder: s50 of ``best`` and ``proposed`` and their
+    paired difference (`mjx_landing.analysis.margin.margin_table`)."""
+
+    per_gain: pd.DataFrame
+    """One row per gain set: ``variant`` (the gain set), ``s50``, ``lo``, ``hi``,
+    ``method``, ``censored``, ... (margin_table's first table)."""
+    paired: pd.Series
+    """``best - proposed``: ``diff``, ``lo``, ``hi``, ``p_value``, ``excludes_0``,
+    ``bound``, ``n_common`` (margin_table's second table, one row)."""
+    levels: pd.DataFrame
+    """Success per gain set and level (`mjx_landing.analysis.margin.level_table`)."""
+    seed: int
+    n_terrains: int
+    n_boot: int
+
+
+def compare_confirmation_s50(
+    df: pd.DataFrame,
+    severities: dict[str, float],
+    seed: int = 0,
+    n_boot: int = S50_N_BOOT,
+    boot_seed: int = 0,
+) -> S50Confirm:
+    """``best`` vs ``proposed`` on the confirmation terrains at every level: s50 of each
+    with its terrain-bootstrap interval, and ``s50(best) - s50(proposed)`` with its paired
+    interval (the same drawn terrains for both) and bootstrap p-value. ``seed``: the
+    terrains' seed (reported); ``boot_seed``: the bootstrap's."""
+    from mjx_landing.analysis import margin
+
+    rows = margin_rows(df, severities)
+    per, paired = margin.margin_table(
+        rows, n_boot=n_boot, seed=boot_seed, pairs=[("best", "proposed")]
+    )
+    levels = margin.level_table(rows)
+    return S50Confirm(per, paired.iloc[0], levels, seed, int(rows["trial"].nunique()), int(n_boot))

@@ -5,7 +5,8 @@ design sweep (``DIR/design``, through `mjx_landing.campaign.run_sweep`: chunked,
 resumable), its tables (``doe.parquet``, ``design.csv``), the analysis
 (``responses.csv``, ``best_gains.toml``, the plots), the summary (``doe.json``,
 ``doe.md``), then the confirmation sweep (``DIR/confirm``, ``confirm.csv``) and the
-summary again with it.
+summary again with it. The ``s50`` response (``DoeConfig.response``) runs both sweeps at
+every level of its severity ladder and analyses s50 per point instead of the errors.
 """
 
 from __future__ import annotations
@@ -37,23 +38,36 @@ from mjx_landing.tuning.doe.design import (
     point_names,
 )
 from mjx_landing.tuning.doe.fit import (
+    S50_RULE,
     SCALARIZATION,
     Recommendation,
+    S50Surface,
     Surface,
+    fit_s50_surface,
     fit_surface,
     model_front,
     objective,
     pareto_front,
     recommend,
+    recommend_s50,
     trade_off_point,
 )
-from mjx_landing.tuning.doe.plots import plot_interactions, plot_main_effects, plot_pareto
+from mjx_landing.tuning.doe.plots import (
+    plot_interactions,
+    plot_main_effects,
+    plot_pareto,
+    plot_s50_slices,
+)
 from mjx_landing.tuning.doe.report import DoeReport, write_report
 from mjx_landing.tuning.doe.responses import (
+    S50_N_BOOT,
     ConfirmResult,
+    S50Confirm,
     compare_confirmation,
+    compare_confirmation_s50,
     design_results,
     point_responses,
+    point_s50,
 )
 
 __all__ = ["DoeResult", "run_doe", "stage_chunk_size"]
@@ -69,9 +83,9 @@ class DoeResult:
     coded: np.ndarray
     results: pd.DataFrame
     points: pd.DataFrame
-    surface: Surface
+    surface: Surface | S50Surface
     recommendation: Recommendation
-    confirm: ConfirmResult | None
+    confirm: ConfirmResult | S50Confirm | None
     files: dict[str, Path]
 
 
@@ -90,6 +104,8 @@ class _Run:
     meta: dict[str, Any]
     progress: bool
     command: str | None
+    severities: dict[str, float] | None = None
+    """Experiment -> severity level of the ``s50`` response's ladder (None: ``errors``)."""
     t0: float = 0.0
     """When the design sweep started (``wall_s`` of doe.json counts from it)."""
     files: dict[str, Path] = field(default_factory=dict)
@@ -103,7 +119,7 @@ class _Run:
 @dataclass
 class _Analysis:
     points: pd.DataFrame
-    surface: Surface
+    surface: Surface | S50Surface
     rec: Recommendation
     front: pd.DataFrame
     plots: list[tuple[str, str]]
@@ -145,10 +161,12 @@ def _print_plan(run: _Run, spec, run_chunk: RunChunk, seconds_per_rollout: float
         spec, out / "design", run_chunk, dry_run=True, seconds_per_rollout=seconds_per_rollout
     )
     if ct:
+        lv = len(run.severities) if run.severities else 1
+        at = f" at {lv} severity levels" if run.severities else ""
         print(
             f"confirmation (after the design): best vs proposed, {cfg.variant} on {ct} "
-            f"terrain(s) of seed {run.seed + cfg.confirm_seed_offset}: {2 * ct} rollouts "
-            f"into {out / 'confirm'}"
+            f"terrain(s) of seed {run.seed + cfg.confirm_seed_offset}{at}: {2 * ct * lv} "
+            f"rollouts into {out / 'confirm'}"
         )
 
 
@@ -168,8 +186,10 @@ def _write_best_gains(run: _Run, rec: Recommendation) -> None:
     header = [
         f"Recommended HAC gains from `mjx-landing doe` ({run.design}, {len(run.coded)} points "
         f"x {run.terrains} terrain(s), seed {run.seed}, {run.cfg.variant} on {run.cfg.terrain}).",
-        "Rule: maximize the predicted success, then minimize the weighted normalized errors "
-        "(see doe.md).",
+        "Rule: maximize the predicted s50 (robustness margin, see doe.md)."
+        if run.cfg.is_s50
+        else "Rule: maximize the predicted success, then minimize the weighted normalized "
+        "errors (see doe.md).",
         "Use: mjx-landing table2 --gains best_gains.toml",
     ]
     g = rec.gains
@@ -209,8 +229,33 @@ def _write_plots(run: _Run, P, surface: Surface, rec: Recommendation, front) -> 
     return plots
 
 
+def _analyse_s50(run: _Run, df: pd.DataFrame) -> _Analysis:
+    """s50 per point, its surface, the recommendation and the figures."""
+    cfg = run.cfg
+    assert run.severities is not None
+    P = point_s50(df, cfg, run.severities, n_boot=S50_N_BOOT, seed=run.seed)
+    surface = fit_s50_surface(P, cfg)
+    X = P[[f"x_{f}" for f in cfg.factor_names]].to_numpy(np.float64)
+    rec = recommend_s50(surface, cfg, X, run.seed, points=P)
+    P.to_csv(run.wrote("responses.csv"), index=False)
+    _write_best_gains(run, rec)
+    ps = plot_s50_slices(P, surface, cfg, rec, run.out / "doe_s50.png")
+    plots = [("s50 surface slices", ps.name)]
+    if not surface.model.flat:
+        pi = plot_interactions(
+            surface.model.predict, "s50", cfg, run.out / "doe_interactions_s50.png"
+        )
+        if pi is not None:
+            plots.append(("interactions of s50", pi.name))
+    for _, name in plots:
+        run.wrote(name)
+    return _Analysis(P, surface, rec, P, plots)
+
+
 def _analyse(run: _Run, df: pd.DataFrame) -> _Analysis:
     """Responses per point, the models, the recommendation and the figures."""
+    if run.cfg.is_s50:
+        return _analyse_s50(run, df)
     cfg = run.cfg
     P = point_responses(df, cfg)
     surface = fit_surface(P, cfg)
@@ -223,8 +268,56 @@ def _analyse(run: _Run, df: pd.DataFrame) -> _Analysis:
     return _Analysis(P, surface, rec, front, plots)
 
 
-def _summary(run: _Run, a: _Analysis, conf: ConfirmResult | None) -> dict[str, Any]:
+def _records(df: pd.DataFrame) -> list[dict[str, Any]]:
+    """Rows as JSON-ready dicts (NaN and missing as None)."""
+    return json.loads(df.to_json(orient="records"))
+
+
+def _summary_s50(run: _Run, a: _Analysis, conf: S50Confirm | None) -> dict[str, Any]:
+    """The content of ``doe.json`` with the ``s50`` response."""
+    cfg, surface, rec = run.cfg, a.surface, a.rec
+    assert isinstance(surface, S50Surface)
+    m = surface.model
+    summary = {
+        "response": "s50",
+        "design": run.design,
+        "design_library": design_library(cfg, run.design),
+        "points": len(run.coded),
+        "terrains": run.terrains,
+        "seed": run.seed,
+        "severity_levels": sorted((run.severities or {}).values()),
+        "n_boot": S50_N_BOOT,
+        "config": cfg.to_dict(),
+        "model": {"method": m.method, "kind": m.kind, "r2": m.r2},
+        "censored": {"above": surface.n_above, "below": surface.n_below},
+        "notes": surface.notes + rec.notes,
+        "rule": S50_RULE,
+        "recommended": {"gains": rec.gains, "coded": rec.coded, "predicted": rec.predicted},
+        "proposed": {"coded": rec.proposed_coded, "predicted": rec.proposed_predicted},
+        "wall_s": round(time.perf_counter() - run.t0, 3),
+    }
+    if conf is not None:
+        pr = conf.paired
+        summary["confirm"] = {
+            "seed": conf.seed,
+            "terrains": conf.n_terrains,
+            "s50": _records(conf.per_gain),
+            "diff_best_minus_proposed": {
+                "diff": float(pr["diff"]),
+                "lo": float(pr["lo"]),
+                "hi": float(pr["hi"]),
+                "p_value": float(pr["p_value"]),
+                "excludes_0": bool(pr["excludes_0"]),
+                "bound": pr["bound"],
+            },
+        }
+    return summary
+
+
+def _summary(run: _Run, a: _Analysis, conf: ConfirmResult | S50Confirm | None) -> dict[str, Any]:
     """The content of ``doe.json``."""
+    if run.cfg.is_s50:
+        return _summary_s50(run, a, conf)
     cfg, surface, rec = run.cfg, a.surface, a.rec
     summary = {
         "design": run.design,
@@ -264,7 +357,7 @@ def _summary(run: _Run, a: _Analysis, conf: ConfirmResult | None) -> dict[str, A
     return summary
 
 
-def _write_summary(run: _Run, a: _Analysis, conf: ConfirmResult | None) -> None:
+def _write_summary(run: _Run, a: _Analysis, conf: ConfirmResult | S50Confirm | None) -> None:
     """``doe.json`` and ``doe.md``."""
     write_json(run.wrote("doe.json"), _summary(run, a, conf))
     report = DoeReport(
@@ -284,7 +377,7 @@ def _write_summary(run: _Run, a: _Analysis, conf: ConfirmResult | None) -> None:
     write_report(run.wrote("doe.md"), report)
 
 
-def _confirm(run: _Run, rec: Recommendation, run_chunk: RunChunk) -> ConfirmResult:
+def _confirm(run: _Run, rec: Recommendation, run_chunk: RunChunk) -> ConfirmResult | S50Confirm:
     """Run (or resume) the confirmation sweep, compare ``best`` with ``proposed`` and
     write ``confirm.csv``."""
     from mjx_landing import campaign
@@ -302,7 +395,16 @@ def _confirm(run: _Run, rec: Recommendation, run_chunk: RunChunk) -> ConfirmResu
     cres = campaign.run_sweep(
         cspec, cdir, run_chunk, progress=run.progress, meta=run.meta, command=run.command
     )
-    conf = compare_confirmation(cres, cfg.variant, run.seed + cfg.confirm_seed_offset)
+    cseed = run.seed + cfg.confirm_seed_offset
+    if run.severities is not None:
+        sconf = compare_confirmation_s50(cres, run.severities, cseed, S50_N_BOOT, run.seed)
+        s = sconf.per_gain.copy()
+        s.insert(0, "table", "s50")
+        d = sconf.paired.to_frame().T
+        d.insert(0, "table", "diff")
+        pd.concat([s, d], ignore_index=True).to_csv(run.wrote("confirm.csv"), index=False)
+        return sconf
+    conf = compare_confirmation(cres, cfg.variant, cseed)
     c = conf.metrics.copy()
     c.insert(0, "table", "errors")
     s = conf.success.copy()
@@ -355,7 +457,10 @@ def run_doe(
         **dict(meta or {}),
         "doe": {"design": design, "points": len(coded), "seed": seed, "config": cfg.to_dict()},
     }
-    run = _Run(cfg, design, coded, terrains, seed, out, ct, chunk, meta_d, progress, command)
+    sev = None
+    if cfg.is_s50:
+        sev = {e.name: float(e.overrides_dict["severity"]) for e in spec.experiments}
+    run = _Run(cfg, design, coded, terrains, seed, out, ct, chunk, meta_d, progress, command, sev)
     if dry_run:
         _print_plan(run, spec, run_chunk, seconds_per_rollout)
         return None
@@ -370,7 +475,7 @@ def run_doe(
         seconds_per_rollout=seconds_per_rollout,
         command=command,
     )
-    df = design_results(res, cfg, coded)
+    df = design_results(res, cfg, coded, run.severities)
     _write_design_tables(run, df)
     analysis = _analyse(run, df)
     _write_summary(run, analysis, None)  # the design's analysis, before the confirmation
