@@ -70,8 +70,7 @@ class Perturbation:
         for k, v in self.values.items():
             if k not in FIELDS:
                 raise InvalidConfig(
-                    f"perturbation {self.name!r} has unknown field {k!r}; use "
-                    f"{', '.join(FIELDS)}."
+                    f"perturbation {self.name!r} has unknown field {k!r}; use {', '.join(FIELDS)}."
                 )
             lo, hi, unit = FIELDS[k]
             if not (is_number(v) and math.isfinite(v) and lo <= v <= hi):
@@ -88,8 +87,7 @@ class Perturbation:
             )
         if self.name == NOMINAL and self.values:
             raise InvalidConfig(
-                f"the perturbation named {NOMINAL!r} changes nothing; give this one "
-                "another name."
+                f"the perturbation named {NOMINAL!r} changes nothing; give this one another name."
             )
 
     def row(self) -> dict[str, Any]:
@@ -132,6 +130,4 @@ def parse_perturbations(raw: Any, src: str) -> tuple[Perturbation, ...]:
             raise InvalidConfig(f"{src}: perturbation {name!r} is listed twice; name each once.")
         out.append(p)
     nominal = [p for p in out if p.name == NOMINAL]
-    return (nominal[0] if nominal else Perturbation(),) + tuple(
-        p for p in out if p.name != NOMINAL
-    )
+    return (nominal[0] if nominal else Perturbation(),) + tuple(p for p in out if p.name != NOMINAL)
