@@ -224,3 +224,16 @@ def test_sensitivity_verdicts_follow_the_intervals_and_the_paired_test(tmp_path)
     paths = sensitivity.write_sensitivity(tmp_path, _synthetic(40, flip="bad"))
     md = paths[0].read_text()
     assert "reversed under bad" in md and {p.name for p in paths} >= {"sensitivity.png"}
+
+
+def test_a_perturbed_program_takes_the_fields_per_rollout():
+    """The chunk program of a perturbed sweep vmaps the perturbed model fields and traces
+    the perturbations; the unperturbed program of the same terrain does neither."""
+    from mjx_landing.sim.runner import ChunkRunner
+
+    r = ChunkRunner(2, verbose=False, progress=False, devices=1)
+    plain = r.program("flat", {}, 1, compile=False)
+    pert = r.program("flat", {}, 1, compile=False, perturbed=True)
+    for k in perturb.BATCHED_FIELDS:
+        assert getattr(plain.in_axes, k) is None and getattr(pert.in_axes, k) == 0, k
+    assert pert.setup.rcfg.perturbed and not plain.setup.rcfg.perturbed
