@@ -297,6 +297,9 @@ def test_write_margin_writes_the_three_files(tmp_path):
     assert "| FF+HAC[proposed] | FF |" in md
     assert "| FF | 40 | 6 |" in md
     assert "40/40, 1.00" in md
+    assert "terrain(s): a bootstrap" not in md  # 40 terrains: no warning
+    few = margin.write_margin(tmp_path / "few", df[df["trial"] < 3], meta, n_boot=50)
+    assert "_Only 3 terrain(s): a bootstrap" in few[0].read_text()
     csv = pd.read_csv(paths[1])
     assert list(csv["variant"]) == ["FF", "FF+HAC[proposed]"]
     assert {"s50", "lo", "hi", "method", "censored"} <= set(csv.columns)

@@ -738,6 +738,21 @@ def _meta_line(d: pd.DataFrame, meta: Mapping[str, object]) -> str:
     return "; ".join(parts)
 
 
+#: Fewer terrains than this: the report says its intervals and p are no evidence.
+FEW_TERRAINS = 10
+
+
+def _few_terrains(n: int) -> list[str]:
+    if n >= FEW_TERRAINS:
+        return []
+    return [
+        f"_Only {n} terrain(s): a bootstrap over so few terrains draws the same few again "
+        "and again, so its intervals are far too narrow and its p far too small to trust; "
+        "run at least 100 terrains._",
+        "",
+    ]
+
+
 def write_margin(
     out_dir: str | Path,
     df: pd.DataFrame,
@@ -809,6 +824,7 @@ def write_margin(
         f"bootstrap seed {boot_seed}), the same terrains drawn for every variant, so "
         "differences are paired; p is twice the fraction of replicates on the other side of 0.",
         "",
+        *_few_terrains(int(d["trial"].nunique())),
         "## s50 per variant",
         "",
         markdown_table(s50_md),
