@@ -255,16 +255,25 @@ def _recommendation(r: DoeReport) -> list[str]:
     return lines
 
 
-def _confirmation(r: DoeReport) -> list[str]:
+def _confirmation_head(r: DoeReport) -> tuple[list[str], bool]:
+    """The confirmation section's first lines, and whether they are all of it (the run is
+    unfinished or skipped)."""
     lines = ["", "## Confirmation run", ""]
-    conf = r.confirm
-    if conf is None and r.confirm_planned:
+    if r.confirm is None and r.confirm_planned:
         return lines + [
             "_Not finished yet (running or interrupted): run the same command again to "
             "finish it; this section is then filled in._"
-        ]
-    if conf is None:
-        return lines + ["_Not run (`--confirm-terrains 0`)._"]
+        ], True
+    if r.confirm is None:
+        return lines + ["_Not run (`--confirm-terrains 0`)._"], True
+    return lines, False
+
+
+def _confirmation(r: DoeReport) -> list[str]:
+    lines, done = _confirmation_head(r)
+    if done:
+        return lines
+    conf = r.confirm
     mc = conf.mcnemar
     success = conf.success.rename(columns={"cell": "k/n, ratio [95 % Wilson]"})
     mrows = []
@@ -397,15 +406,10 @@ def _s50_recommendation(r: DoeReport) -> list[str]:
 
 
 def _s50_confirmation(r: DoeReport) -> list[str]:
-    lines = ["", "## Confirmation run", ""]
+    lines, done = _confirmation_head(r)
+    if done:
+        return lines
     conf = r.confirm
-    if conf is None and r.confirm_planned:
-        return lines + [
-            "_Not finished yet (running or interrupted): run the same command again to "
-            "finish it; this section is then filled in._"
-        ]
-    if conf is None:
-        return lines + ["_Not run (`--confirm-terrains 0`)._"]
     assert isinstance(conf, S50Confirm)
     per = conf.per_gain
     s50_md = pd.DataFrame(
