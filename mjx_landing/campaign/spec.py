@@ -18,7 +18,8 @@ field               meaning
                     runner must be able to run their terrains in one program)
 ``experiments``     list of tables ``{name, terrain = preset name or .toml path,
                     overrides = {field = value, ...}}``; ``terrain`` defaults to ``name``
-``variants``        subset of ``FF``, ``HS``, ``FF+HAC``, ``HS+HAC``
+``variants``        subset of ``FF``, ``HS``, ``FF+HAC``, ``HS+HAC`` and the ablations of HAC
+                    (`config.variants.ABLATION_VARIANTS`)
 ``gains``           gain set names (``small``, ``proposed``, ``large``) or inline tables
                     ``{name, m = [..], b = [..], k = [..]}``; +HAC variants only (default
                     ``["proposed"]``)
