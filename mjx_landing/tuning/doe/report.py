@@ -205,10 +205,10 @@ def _plots(r: DoeReport) -> list[str]:
     return lines
 
 
-def _recommendation(r: DoeReport) -> list[str]:
-    cfg, rec = r.cfg, r.rec
+def _gain_rows(rec) -> list[dict]:
+    """The recommended gains beside the proposed ones, raw and coded, a row per gain."""
     prop = GainSet.preset("proposed").flat()
-    grows = [
+    return [
         {
             "gain": key,
             "recommended": f"{rec.gains[key]:.4g}",
@@ -220,6 +220,11 @@ def _recommendation(r: DoeReport) -> list[str]:
         }
         for key in GAIN_KEYS
     ]
+
+
+def _recommendation(r: DoeReport) -> list[str]:
+    cfg, rec = r.cfg, r.rec
+    grows = _gain_rows(rec)
     prow = []
     for resp in ["success", *r.surface.errors, "objective"]:
         label, scale = response_label(resp) if resp != "objective" else ("objective J", 1.0)
@@ -369,19 +374,7 @@ def _s50_plots(r: DoeReport) -> list[str]:
 
 def _s50_recommendation(r: DoeReport) -> list[str]:
     rec = r.rec
-    prop = GainSet.preset("proposed").flat()
-    grows = [
-        {
-            "gain": key,
-            "recommended": f"{rec.gains[key]:.4g}",
-            "coded": _fmt(rec.coded.get(key), "+.2f") if key in rec.coded else "fixed",
-            "proposed": f"{prop[key]:.4g}",
-            "proposed coded": _fmt(rec.proposed_coded.get(key), "+.2f")
-            if key in rec.proposed_coded
-            else "",
-        }
-        for key in GAIN_KEYS
-    ]
+    grows = _gain_rows(rec)
     lines = [
         "## Recommended gains",
         "",
