@@ -89,3 +89,30 @@ def test_warp_physics_matches_jax_physics():
     assert row["jax_vs_c_max_abs_qpos_diff"] < WARP_QPOS_TOL
     j = bench.same_scene_physics(progs.m_c, B, 100, "jax")["qpos"]
     assert np.isfinite(j).all() and j[0, 2] != j[1, 2]  # the rollouts differ
+
+
+def test_rows_stand_against_the_cpu_peer():
+    from mjx_landing.sim import cpu_peer
+
+    peer = {"cores": 2, "ticks": 200, "jax_ticks_per_s": 150.0, "jax_ticks_per_s_per_core": 75.0,
+            "proxqp_ticks_per_s": 100.0, "proxqp_ticks_per_s_per_core": 50.0,
+            "bound_ticks_per_s": 1000.0, "bound_ticks_per_s_per_core": 500.0,
+            "c_step_s": 2e-5, "proxqp_solve_s": 7e-4}  # fmt: skip
+    row = {"control_ticks_per_s": 3000.0}
+    assert bench.peer_ratios(row, peer) == {
+        "speedup_vs_cpu_peer_jax": 20.0,
+        "speedup_vs_cpu_peer_proxqp": 30.0,
+        "speedup_vs_cpu_peer_bound": 3.0,
+    }
+    text = cpu_peer.markdown(peer)
+    assert "| JAX controller (CPU, float32) | 75 | 150 |" in text
+    assert "proxqp solve 700 us" in text
+
+
+@pytest.mark.parametrize(
+    "argv, says",
+    [(["--impl", "cpp"], "physics impl must be one of"), (["--cpu-peer", "0"], "--cpu-peer")],
+)
+def test_bench_refuses_bad_impl_and_peer_before_running(argv, says, capsys):
+    assert cli.main(["bench", "--batch", "2", *argv]) != 0
+    assert says in capsys.readouterr().err

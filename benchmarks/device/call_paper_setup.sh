@@ -10,7 +10,9 @@
 #   STAGE=ablation   sweeps/ablation.toml (or SWEEP=sensitivity) at N_A terrains, --setup SETUP
 # Every folder is under $OUT, so what a call finishes comes back; a folder carried back
 # under resume/ is copied to $OUT first, so the sweep resumes from its saved chunks.
-# Carry [".whl_min"] (benchmarks/device/prepare.sh builds it).
+# Carry [".whl_min"] (benchmarks/device/prepare.sh builds it), and ".warpa" to stash the
+# first half of warp-lang in /tmp/keep/ for call_warp_loop.sh, the call right after.
+mkdir -p /tmp/keep && { [ -d .warpa ] && cp .warpa/* /tmp/keep/ || true; }
 [ -f /tmp/keep/site/mujoco/__init__.py ] || python3 -m pip install -q --no-index --no-deps \
   --no-compile --no-cache-dir --upgrade --target /tmp/keep/site .whl_min/*.whl >/dev/null 2>&1 \
   || exit 1

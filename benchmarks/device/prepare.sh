@@ -1,8 +1,8 @@
 #!/bin/bash
 # Builds, in the repository root, what the device calls in this folder carry (all of it
 # git-excluded): .whl_min/ (mujoco, mujoco-mjx and the small packages the device image
-# lacks, for its Python 3.12) and, for call_warp.sh, warp-lang 1.18.0 (the version
-# mujoco-mjx 3.17's `warp` extra names) in two halves that each fit one call's 64 MiB:
+# lacks, for its Python 3.12; the versions the test suite runs here) and, for
+# call_warp.sh and call_warp_loop.sh, warp-lang in two halves that each fit one call's 64 MiB:
 # warp.so xz-compressed and split into .warpa/ (with .whl_min in call 1) and .warpb/
 # (with warp's Python files in call 2). warp-clang.so (CPU kernels only) is left out.
 # Then, back to back on one warm machine (call 2 reads what call 1 left in /tmp/keep/):
@@ -18,10 +18,12 @@ done
 PLAT="--platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 --platform manylinux2014_x86_64 --platform any"
 DL="python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp $PLAT"
 mkdir -p .whl_min .warpa .warpb
-$DL -d .whl_min mujoco==4.0.1 mujoco-core==4.0.1 mujoco-mjx==3.17.0 glfw==2.11.1 \
-  pyopengl==3.1.10 trimesh==5.2.4 qpsolvers==4.13.0 pyDOE3==1.6.2
+MJ=${MJ:-4.1.0} WARP=${WARP:-1.20.1}
+rm -f .whl_min/*.whl .warpa/* .warpb/*
+$DL -d .whl_min mujoco==$MJ mujoco-core==$MJ mujoco-mjx==$MJ glfw==2.11.1 \
+  pyopengl==3.1.10 trimesh==5.2.4 qpsolvers==4.13.0 pyDOE3==1.6.2 markdown==3.10
 tmp=$(mktemp -d)
-$DL -d "$tmp" warp-lang==1.18.0
+$DL -d "$tmp" warp-lang==$WARP
 (cd "$tmp" && unzip -q warp_lang-*.whl && rm -rf warp/examples warp/tests \
   && tar cJf warp_py.tar.xz --exclude=warp/bin warp warp_lang-*.dist-info \
   && xz -9e -T0 -c warp/bin/warp.so > warp.so.xz)

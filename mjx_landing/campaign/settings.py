@@ -63,15 +63,22 @@ def controller_config(fields: Mapping[str, Any], source: str = "<cli>"):
     return wbc.WBCConfig(**dict(parse_controller(dict(fields), source)))
 
 
-from mjx_landing.plant.params import PHYSICS_FIELDS  # noqa: E402  (re-exported)
+from mjx_landing.plant.params import PHYSICS_FIELDS, PHYSICS_IMPLS  # noqa: E402  (re-exported)
 
 
 def parse_physics(raw: Any, src: str) -> tuple[tuple[str, Any], ...]:
     """The ``[physics]`` table: `PHYSICS_FIELDS`, checked by `model.HumanoidParams`."""
     listed = ", ".join(PHYSICS_FIELDS)
     check_table(raw, src, "physics", f"of {listed}", PHYSICS_FIELDS,
-                 f"{listed} (MJX's constraint-solver caps)")  # fmt: skip
+                 f"{listed} (MJX's constraint-solver caps and implementation)")  # fmt: skip
     for k, v in raw.items():
+        if k == "impl":
+            if v not in PHYSICS_IMPLS:
+                raise _fail(
+                    src, f"field 'physics.impl' must be one of {', '.join(PHYSICS_IMPLS)}, "
+                    f"got {v!r}.",
+                )  # fmt: skip
+            continue
         if not is_int(v) or not 1 <= v <= MAX_SOLVER_ITERATIONS:
             raise _fail(
                 src,
@@ -84,7 +91,8 @@ def parse_physics(raw: Any, src: str) -> tuple[tuple[str, Any], ...]:
 
     default = HumanoidParams()
     # Only what differs from the defaults: the same model, the same fingerprint.
-    return tuple(sorted((k, int(v)) for k, v in raw.items() if getattr(default, k) != v))
+    diff = {k: v for k, v in raw.items() if getattr(default, k) != v}
+    return tuple(sorted((k, v if k == "impl" else int(v)) for k, v in diff.items()))
 
 
 def physics_params(fields: Mapping[str, Any] | None = None, source: str = "<cli>"):

@@ -41,6 +41,16 @@ def add_parser(subparsers) -> None:
         help="also time MJX's Warp implementation against its JAX one (physics only)",
     )  # fmt: skip
     p.add_argument(
+        "--impl", default=None, metavar="jax,warp",
+        help="the closed loop's MJX implementations to time at each batch size, in one run "
+        "(default: the one --physics names, jax)",
+    )  # fmt: skip
+    p.add_argument(
+        "--cpu-peer", type=int, default=None, metavar="TICKS",
+        help="first run the closed loop on MuJoCo C on every core for TICKS control ticks "
+        "each (JAX controller, and proxqp), and set every row against it",
+    )  # fmt: skip
+    p.add_argument(
         "--progress-cost", action="store_true",
         help="also time the loop without its progress callback (compiles it once more)",
     )  # fmt: skip
@@ -55,7 +65,7 @@ def add_parser(subparsers) -> None:
     )  # fmt: skip
     p.add_argument(
         "--physics", default=None, metavar="K=V,...",
-        help="solver caps, as table2's (default: 4 and 4)",
+        help="solver caps and implementation, as table2's (default: 4 and 4, impl=jax)",
     )  # fmt: skip
     p.set_defaults(func=cmd_bench)
 
@@ -75,8 +85,18 @@ def cmd_bench(args: argparse.Namespace) -> int:
             params = settings.physics_params(settings.parse_fields(args.physics), "--physics")
     except MjxLandingError as e:
         return common.fail(str(e))
-    from mjx_landing.sim import bench
+    from mjx_landing.sim import bench, physics
 
+    impls = None
+    if args.impl is not None:
+        impls = tuple(x.strip() for x in args.impl.split(",") if x.strip())
+        try:
+            for impl in impls:
+                physics.check_impl(impl)
+        except MjxLandingError as e:
+            return common.fail(str(e))
+    if args.cpu_peer is not None and args.cpu_peer < 1:
+        return common.fail("--cpu-peer needs a positive number of control ticks.")
     if args.warp and not bench.warp_available():
         return common.fail(
             "--warp needs MJX's Warp implementation: pip install warp-lang (a GPU build; "
@@ -98,6 +118,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
             with open(args.json, "w") as f:
                 json.dump(rows, f, indent=2)
 
+    peer = None
+    if args.cpu_peer:
+        from mjx_landing.sim import cpu_peer
+
+        peer = cpu_peer.measure(ticks=args.cpu_peer)
+        print(cpu_peer.markdown(peer), flush=True)
+
     rows = bench.run(
         batches,
         ticks=ticks,
@@ -108,7 +135,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
         wcfg=wcfg,
         params=params,
         progress_cost=args.progress_cost,
+        impls=impls,
+        cpu_peer=peer,
     )
+    if peer is not None:
+        for r in rows:
+            r["cpu_peer"] = peer
+        save(rows)
     print(f"device: {rows[0]['device']}; horizon {ticks} control ticks ({ticks * 2} physics steps)")
     print(bench.markdown(rows))
     return 0

@@ -48,6 +48,21 @@ def add_setup_flags(p) -> None:
         "of small tiles across the path (each experiment's terrain NAME becomes "
         "NAME_grid); default: the sweep file's terrains",
     )  # fmt: skip
+    p.add_argument(
+        "--physics", default=None, metavar="K=V,...",
+        help="MJX constraint-solver caps (model.HumanoidParams solver_iterations, "
+        "ls_iterations), default 4 and 4, e.g. solver_iterations=8,ls_iterations=8, and the "
+        "implementation, impl=jax (default) or impl=warp (MuJoCo Warp, the warp extra); "
+        "recorded",
+    )  # fmt: skip
+
+
+def physics_into(args, d: dict) -> None:
+    """``--physics K=V,...`` into a sweep's ``physics`` table (merged into the file's)."""
+    if getattr(args, "physics", None) is not None and "physics" not in d:
+        from mjx_landing.campaign import settings
+
+        d["physics"] = settings.parse_fields(args.physics)
 
 
 def setup_overrides(args, config, overrides: dict, flags: dict) -> None:
@@ -59,6 +74,9 @@ def setup_overrides(args, config, overrides: dict, flags: dict) -> None:
 
     if getattr(args, "setup", None) is not None:
         overrides["setup"], flags["setup"] = args.setup, "--setup"
+    if getattr(args, "physics", None) is not None and "physics" not in overrides:
+        physics_into(args, overrides)
+        flags["physics"] = "--physics"
     layout = getattr(args, "layout", None)
     if layout is None:
         return

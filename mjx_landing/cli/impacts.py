@@ -70,6 +70,7 @@ def impacts_spec(args: argparse.Namespace, terrains: int):
     }
     if getattr(args, "setup", None) is not None:
         d["setup"] = args.setup
+    common.physics_into(args, d)
     return spec.SweepSpec.from_dict(d, "mjx-landing impacts")
 
 

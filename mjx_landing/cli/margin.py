@@ -79,6 +79,7 @@ def margin_spec(args: argparse.Namespace, terrains: int):
         d["gains"] = [gain_set_arg(args.gains).to_spec()]
     if getattr(args, "setup", None) is not None:
         d["setup"] = args.setup
+    common.physics_into(args, d)
     return spec.SweepSpec.from_dict(d, "mjx-landing margin")
 
 

@@ -63,13 +63,6 @@ def add_parser(subparsers) -> None:
         "--margin", default=None, metavar="DIR",
         help="a finished `margin` run: its s50 per variant stands beside the cells",
     )  # fmt: skip
-    p.add_argument(
-        "--physics",
-        default=None,
-        metavar="K=V,...",
-        help="MJX constraint-solver caps (model.HumanoidParams solver_iterations, "
-        "ls_iterations), default 4 and 4, e.g. solver_iterations=8,ls_iterations=8; recorded",
-    )
     run_flags(p)
     common.add_cluster_flags(p)
     p.set_defaults(func=cmd_table2)

@@ -66,6 +66,7 @@ def tracking_spec(args: argparse.Namespace, terrains: int):
     }
     if getattr(args, "setup", None) is not None:
         d["setup"] = args.setup
+    common.physics_into(args, d)
     return spec.SweepSpec.from_dict(d, "mjx-landing tracking")
 
 

@@ -47,6 +47,7 @@ from mjx_landing.config import paths
 from mjx_landing.plant.params import (
     ARM_JOINTS,
     CONTACT_CORNERS,
+    CORNER_SENSOR_SLOTS,
     HOME_KEY,
     LEG_JOINTS,
     SIDES,
@@ -70,6 +71,7 @@ __all__ = [
     "TRUNK_JOINTS",
     "build_model",
     "build_spec",
+    "corner_sensor_name",
     "home_joint_angles",
     "joint_names",
     "load_model",
@@ -505,6 +507,36 @@ def _add_actuators_and_sensors(spec: mujoco.MjSpec, p: HumanoidParams) -> None:
             objtype=mujoco.mjtObj.mjOBJ_SITE,
             objname=f"{side}_ft",
         )
+    if p.impl == "warp":
+        _add_corner_sensors(spec)
+
+
+def corner_sensor_name(side: str, corner: str) -> str:
+    return f"{side}_{corner}_contact"
+
+
+def _add_corner_sensors(spec: mujoco.MjSpec) -> None:
+    """A contact sensor per sole sphere, after the force/torque sensors (their addresses
+    stay): its `CORNER_SENSOR_SLOTS` deepest contacts, each as (found, dist, pos, normal).
+
+    MJX's Warp implementation keeps one contact buffer for a whole batch, which a
+    rollout under vmap cannot pick its own contacts from; its sensor data is per rollout.
+    `robot.corner_contact_sensors` reads these as `robot.corner_contact_mjx` reads a
+    contact list.
+    """
+    F = mujoco.mjtConDataField
+    fields = (F.mjCONDATA_FOUND, F.mjCONDATA_DIST, F.mjCONDATA_POS, F.mjCONDATA_NORMAL)
+    dataspec = sum(1 << int(f) for f in fields)
+    for side in SIDES:
+        for corner in CONTACT_CORNERS:
+            spec.add_sensor(
+                name=corner_sensor_name(side, corner),
+                type=mujoco.mjtSensor.mjSENS_CONTACT,
+                objtype=mujoco.mjtObj.mjOBJ_GEOM,
+                objname=f"{side}_{corner}",
+                # intprm: data fields, reduction (1: the smallest distances first), slots
+                intprm=[dataspec, 1, CORNER_SENSOR_SLOTS],
+            )
 
 
 def _build_unkeyed(p: HumanoidParams) -> mujoco.MjSpec:

@@ -14,7 +14,9 @@ __all__ = [
     "ARM_JOINTS",
     "CONTACT_CORNERS",
     "HOME_KEY",
+    "CORNER_SENSOR_SLOTS",
     "PHYSICS_FIELDS",
+    "PHYSICS_IMPLS",
     "HumanoidParams",
     "JointParams",
     "LEG_JOINTS",
@@ -27,7 +29,9 @@ __all__ = [
 
 # The physics settings a sweep may change: MJX's constraint-solver caps. Anything else of
 # the robot model (masses, friction, timestep) would change the experiment itself.
-PHYSICS_FIELDS = ("solver_iterations", "ls_iterations")
+PHYSICS_FIELDS = ("solver_iterations", "ls_iterations", "impl")
+PHYSICS_IMPLS = ("jax", "warp")  # MJX implementations (`sim.physics`)
+CORNER_SENSOR_SLOTS = 4  # contacts each sole sphere's contact sensor reports (impl warp)
 
 SIDES = ("left", "right")
 LEG_JOINTS = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
@@ -228,6 +232,10 @@ class HumanoidParams:
     """-, max Newton iterations of the constraint solver (engine version 1: 8)."""
     ls_iterations: int = 4
     """-, max line-search iterations per Newton iteration (engine version 1: 8)."""
+    impl: str = "jax"
+    """MJX implementation that steps the model: "jax" or "warp" (MuJoCo Warp, `sim.physics`).
+    A "warp" model has a contact sensor on each sole sphere (what its controller reads
+    the sole contacts from); the dynamics are the same."""
 
     # --- home keyframe ---
     home_knee: float = 0.7
@@ -290,6 +298,8 @@ class HumanoidParams:
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise ValueError(f"{name} = {v!r} must be an integer >= 1")
+        if self.impl not in PHYSICS_IMPLS:
+            raise ValueError(f"impl = {self.impl!r} must be one of {', '.join(PHYSICS_IMPLS)}")
         for name in LEG_JOINTS + TRUNK_JOINTS + ARM_JOINTS:
             if not isinstance(getattr(self, name), JointParams):
                 raise ValueError(f"{name} must be a JointParams(range, torque_limit, ...)")

@@ -62,6 +62,9 @@ class RobotIndex:
     floor_height: float  # m, z of the floor plane
     pelvis_height_home: float  # m, pelvis z at `home`
     sole_heel_offset: float  # m, sole centre to the heel contact line along foot x
+    # (2, 4) sensordata address of each sole sphere's contact sensor (a Warp model's,
+    # `model._add_corner_sensors`); empty (0, 4) when the model has none
+    corner_sensor_adr: np.ndarray
 
     @staticmethod
     def from_model(m: mujoco.MjModel) -> RobotIndex:
@@ -105,6 +108,12 @@ class RobotIndex:
         sole0 = site(f"{sides[0]}_sole")
         heel = corner_geom[0, [model_lib.CONTACT_CORNERS.index("heel_l")]][0]
         rel = d.site_xmat[sole0].reshape(3, 3).T @ (d.geom_xpos[heel] - d.site_xpos[sole0])
+        sensor_ids = [
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, model_lib.corner_sensor_name(s, c))
+             for c in model_lib.CONTACT_CORNERS]
+            for s in sides
+        ]  # fmt: skip
+        has_sensors = min(min(r) for r in sensor_ids) >= 0
         return RobotIndex(
             nq=m.nq,
             nv=m.nv,
@@ -134,6 +143,11 @@ class RobotIndex:
             floor_height=float(m.geom_pos[floor, 2]),
             pelvis_height_home=float(d.xpos[pelvis, 2]),
             sole_heel_offset=float(-rel[0]),
+            corner_sensor_adr=(
+                np.array([[int(m.sensor_adr[i]) for i in r] for r in sensor_ids])
+                if has_sensors
+                else np.zeros((0, len(model_lib.CONTACT_CORNERS)), np.int64)
+            ),
         )
 
     def __hash__(self) -> int:  # used as a static argument; identity is enough
@@ -253,7 +267,7 @@ def _ground_normal(hit, normals, xp):
     from geom1 to geom2, so its sign depends on the pair's order); (0, 0, 1) where the
     foot touches nothing. hit (8, ncon) bool, normals (ncon, 3)."""
     up = normals * xp.where(normals[:, 2:3] < 0, -1.0, 1.0)
-    per_foot = hit.reshape(2, -1, hit.shape[-1]).any(axis=1)  # (2, ncon)
+    per_foot = hit.reshape(2, hit.shape[0] // 2, hit.shape[-1]).any(axis=1)  # (2, ncon)
     s = (per_foot[..., None] * up[None]).sum(axis=1)
     norm = xp.sqrt((s * s).sum(axis=1, keepdims=True))
     z = xp.zeros_like(s) + xp.asarray([0.0, 0.0, 1.0], dtype=s.dtype)
@@ -280,6 +294,40 @@ def corner_contact_mjx(idx: RobotIndex, c, corner_pos: jax.Array):
     return (n > 0).reshape(shape), pos.reshape(shape + (3,)), normal
 
 
+# (found, dist, pos x3, normal x3) per contact slot of a sole sphere's contact sensor
+_SENSOR_SLOT = 8
+
+
+def corner_contact_sensors(idx: RobotIndex, sensordata, corner_pos: jax.Array):
+    """`corner_contact_mjx` from the sole spheres' contact sensors (a Warp model's):
+    the same contacts (those with dist < 0), points and normals, read from the sensor
+    data of the physics step that found them (`sim.physics.readings`)."""
+    k = model_lib.CORNER_SENSOR_SLOTS
+    slots = jnp.stack([sensordata[a : a + k * _SENSOR_SLOT] for a in idx.corner_sensor_adr.ravel()])
+    slots = slots.reshape(-1, k, _SENSOR_SLOT)  # (8 spheres, k slots, fields)
+    # found is the number of matching contacts (all of them, not only the reported)
+    filled = jnp.arange(k)[None, :] < slots[:, 0, 0][:, None]
+    hit = filled & (slots[..., 1] < CORNER_CONTACT_DIST)  # (8, k)
+    n = hit.sum(axis=1)
+    mean = (hit[..., None] * slots[..., 2:5]).sum(axis=1) / jnp.maximum(n, 1)[:, None]
+    pos = jnp.where((n > 0)[:, None], mean, corner_pos.reshape(-1, 3))
+    shape = idx.corner_geom.shape
+    # every slot as one contact of the list `_ground_normal` takes: (8, 8k) hits
+    per_slot = (jnp.eye(hit.shape[0], dtype=bool)[:, :, None] & hit[None]).reshape(8, -1)
+    normal = _ground_normal(per_slot, slots[..., 5:8].reshape(-1, 3), jnp)
+    return (n > 0).reshape(shape), pos.reshape(shape + (3,)), normal
+
+
+def _full_m_warp(m: mjx.Model, d: mjx.Data) -> jax.Array:
+    """Dense mass matrix of Warp data: MuJoCo Warp keeps it in MuJoCo's sparse row layout
+    (``M_rownnz``, ``M_colind``, lower triangle) whatever ``support.is_sparse`` says."""
+    if d._impl.M.ndim == 2:  # a dense matrix (earlier MuJoCo Warp versions)
+        return d._impl.M
+    i = np.repeat(np.arange(m.nv), np.asarray(m.M_rownnz))
+    mat = jnp.zeros((m.nv, m.nv), d._impl.M.dtype).at[i, np.asarray(m.M_colind)].set(d._impl.M)
+    return mat + jnp.tril(mat, -1).T
+
+
 def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex, contact=None) -> RobotState:
     """RobotState from MJX data after `fwd_position` and `fwd_velocity` (inside jit).
 
@@ -287,16 +335,18 @@ def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex, contact=None) -> Rob
     computes them in the acceleration stage), a 0.5 ms sensor delay. ``contact``: the
     contact list the sole-corner contacts are read from (default: d's own, the collision
     of its current state); the rollout passes the last physics step's, which the
-    force/torque readings saw.
+    force/torque readings saw. On a Warp model ``contact`` is that step's sensor data
+    instead (`sim.physics.readings`): force/torque and sole contacts are read from it.
     """
     qvel = d.qvel
-    M = mjx.full_m(m, d)
+    M = _full_m_warp(m, d) if getattr(m, "impl", None) == mjx.Impl.WARP else mjx.full_m(m, d)
     h = d.qfrc_bias - d.qfrc_passive
     root = idx.root_body
     com = d.subtree_com[root]
     # Centroidal momentum: cinert and cvel are expressed about the root's subtree CoM,
     # so the sum of body momenta is the centroidal momentum [angular; linear].
-    mom = jax.vmap(mjx_math.inert_mul)(d.cinert, d.cvel).sum(axis=0)
+    cinert = d._impl.cinert if getattr(m, "impl", None) == mjx.Impl.WARP else d.cinert
+    mom = jax.vmap(mjx_math.inert_mul)(cinert, d.cvel).sum(axis=0)
     com_vel = mom[3:] / idx.mass
     angmom = mom[:3]
 
@@ -323,12 +373,20 @@ def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex, contact=None) -> Rob
         tj.append(jr_)
         tjd.append(jdr @ qvel)
     trunk_jac = jnp.stack(tj)
-    sd = d.sensordata
     fa, ta = idx.ft_force_adr, idx.ft_torque_adr
     foot_acc, foot_ldot = _foot_dynamics_mjx(m, d, idx)
-    corner_contact, corner_contact_pos, ground_normal = corner_contact_mjx(
-        idx, d._impl.contact if contact is None else contact, jnp.stack(corners)
-    )
+    if getattr(m, "impl", None) == mjx.Impl.WARP:
+        # Warp zeroes the sensor data at the start of a step: the last step's readings
+        # (force/torque and the sole contacts) come kept, as ``contact``.
+        sd = d.sensordata if contact is None else contact
+        corner_contact, corner_contact_pos, ground_normal = corner_contact_sensors(
+            idx, sd, jnp.stack(corners)
+        )
+    else:
+        sd = d.sensordata
+        corner_contact, corner_contact_pos, ground_normal = corner_contact_mjx(
+            idx, d._impl.contact if contact is None else contact, jnp.stack(corners)
+        )
     return RobotState(
         time=d.time,
         qpos=d.qpos,

@@ -11,10 +11,12 @@ With ``--warp`` (needs ``warp-lang``), each row also times MJX's Warp implementa
 (``impl="warp"``) against its JAX implementation on one and the same program: the
 walking scene on a single terrain (Warp's model is not vmapped over terrains here),
 zero torque, from ``home``, and reports the largest qpos difference between the two and
-each one's distance from MuJoCo C (float64) on a sample of the rollouts. The
-closed loop itself stays on the JAX implementation: it reads that implementation's
-contact list and acceleration stage and splits ``mjx.step`` around the controller, and
-it is what gradients go through.
+each one's distance from MuJoCo C (float64) on a sample of the rollouts.
+
+With ``impls=("jax", "warp")`` every batch size times the closed loop on each of the two
+implementations (`sim.physics`), physics only and end to end, in one run; with
+``cpu_peer`` (`sim.cpu_peer`) each row also stands against the same loop on MuJoCo C on
+this host's cores.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from mujoco import mjx
 
 from mjx_landing import errors
 from mjx_landing.plant import terrain as terrain_lib
-from mjx_landing.sim import rollout
+from mjx_landing.sim import physics, rollout
 from mjx_landing.sim import runner as experiment
 
 
@@ -65,31 +67,39 @@ def programs(
     )
     samples = terrain_lib.sample_batch(c.preset, c.layout, 0, np.arange(B))
     mx_b, in_axes = terrain_lib.batch_model(c.mx, c.tile_ids, samples)
-    sim = rollout.make_simulate(c.setup.walker(c.mx))
-    full = jax.jit(jax.vmap(sim, in_axes=(in_axes, 0, None, 0)))
+    warp = physics.is_warp(c.mx)
+
+    def batched(fn, *rest_axes, n_out=3):
+        if warp:
+            return jax.jit(physics.vmap_warp(fn, rest_axes, n_out=n_out))
+        return jax.jit(jax.vmap(fn, in_axes=(in_axes, 0, *rest_axes)))
+
+    full = batched(rollout.make_simulate(c.setup.walker(c.mx)), None, 0)
     quiet_fn = None
     if quiet:
         silent = dataclasses.replace(
             c.setup, rcfg=dataclasses.replace(c.setup.rcfg, progress=False)
         )
-        quiet_fn = jax.jit(
-            jax.vmap(rollout.make_simulate(silent.walker(c.mx)), in_axes=(in_axes, 0, None, 0))
-        )
+        quiet_fn = batched(rollout.make_simulate(silent.walker(c.mx)), None, 0)
 
-    phys = jax.jit(jax.vmap(physics_only(physics_steps), in_axes=(in_axes, 0)))
+    phys = batched(physics_only(physics_steps), n_out=0)
     return Programs(full, (mx_b, c.d0, sched, jobs_vp), phys, (mx_b, c.d0), c.setup.m_c, quiet_fn)
 
 
 def physics_only(steps: int):
-    """(m, d) -> qpos after ``steps`` plain MJX steps at the data's control (zero)."""
+    """(m, d) -> qpos after ``steps`` plain MJX steps at the data's control (zero): on a
+    Warp model the loop's split step (``step2`` then ``step1``, from the split state the
+    runner's data is in), so the two rates compare the same calls."""
 
-    def physics(m, d):
+    def run(m, d):
         def body(d, _):
+            if physics.is_warp(m):
+                return rollout.pre_control(m, rollout.post_control(m, d)), None
             return mjx.step(m, d), None
 
         return jax.lax.scan(body, d, None, length=steps)[0].qpos
 
-    return physics
+    return run
 
 
 #: The terrains `terrain_cost` compares: no tiles, a tile under each landing, the field.
@@ -348,72 +358,114 @@ def run(
     warp: bool = False,
     params=None,
     progress_cost: bool = False,
+    impls: tuple[str, ...] | None = None,
+    cpu_peer: dict | None = None,
 ) -> list[dict]:
-    """Benchmark rows, one per batch size (see module docstring).
+    """Benchmark rows, one per batch size and physics implementation (module docstring).
 
     The MuJoCo C reference runs first, so every row carries its ratio even if a later
     batch size is cut short; ``on_row(rows)`` is called after each row (to save them).
     ``progress_cost``: also time the loop without its progress callback (row field
     ``progress_cost``: the loop's time with the callback over without, minus 1).
+    ``impls``: the MJX implementations of the closed loop to time at each batch size, in
+    this order (default: the one ``params`` names). ``cpu_peer``: the `sim.cpu_peer`
+    rows measured on this host, whose rates each row is set against.
     """
+    from mjx_landing.plant.params import HumanoidParams
+
     device = jax.devices()[0]
     dev = f"{device.platform}:{device.device_kind}"
+    base = params if params is not None else HumanoidParams()
+    impls = tuple(impls or (base.impl,))
     rows = []
-    best = 0.0
+    best = dict.fromkeys(impls, 0.0)
     ref = None
     for B in batches:
-        try:
-            progs = programs(B, ticks=ticks, physics_steps=physics_steps, wcfg=wcfg,
-                             params=params, quiet=progress_cost)  # fmt: skip
-            if ref is None:  # CPU work, while no GPU program runs
-                steps = 5000 if quick else C_STEPS
-                ref = mujoco_c_steps_per_s(progs.m_c, steps=steps, cores=mujoco_cores)
-            compile_full, t_full = _timed(progs.full, *progs.full_args)
-            mem = _peak_bytes()
-            compile_phys, t_phys = _timed(progs.physics, *progs.physics_args)
-            t_quiet = _timed(progs.quiet, *progs.full_args, repeats=2)[1] if progress_cost else None
-            if progress_cost:  # the same number of repeats for both, interleaved
-                t_full = min(t_full, _timed(progs.full, *progs.full_args, repeats=2)[1])
-        except Exception as e:  # noqa: BLE001 - out of memory ends the doubling
-            if errors.is_out_of_memory(e):
-                rows.append({"batch": B, "device": dev, "error": "out of memory"})
+        flat = []
+        for impl in impls:
+            p = dataclasses.replace(base, impl=impl)
+            row = _row(B, impl, dev, p, ticks, physics_steps, quick, mujoco_cores, wcfg,
+                       progress_cost, ref)  # fmt: skip
+            if "error" in row:
+                rows.append(row)
                 if on_row is not None:
                     on_row(rows)
-                break
-            raise
-        n_phys_full = B * ticks * rollout.RolloutConfig().physics_per_control
-        e2e = n_phys_full / t_full
-        phys_rate = B * physics_steps / t_phys
-        t_phys_equiv = n_phys_full / phys_rate
-        row = {
-            "batch": B,
-            "device": dev,
-            "physics_steps_per_s": phys_rate,
-            "end_to_end_steps_per_s": e2e,
-            "sim_seconds_per_wall_second": e2e * float(progs.m_c.opt.timestep),
-            "controller_share": max(0.0, 1.0 - t_phys_equiv / t_full),
-            "compile_s": compile_full,
-            "compile_physics_s": compile_phys,
-            "memory_per_rollout_bytes": (mem // B) if mem else None,
-            "mujoco_c_cores": ref["cores"],
-            "mujoco_c_physics_steps_per_s": ref["steps_per_s"],
-            "mujoco_c_steps_per_s_per_core": ref["per_core"],
-            "physics_speedup_vs_mujoco_c": phys_rate / ref["steps_per_s"],
-            "controller": controller_changes(wcfg),
-            "physics": physics_changes(params),
-        }
-        if t_quiet is not None:
-            row["progress_cost"] = t_full / t_quiet - 1.0
-        if warp:
-            row.update(warp_vs_jax(progs.m_c, B, physics_steps))
-        rows.append(row)
-        print(markdown([row]).splitlines()[-1], flush=True)
-        if on_row is not None:
-            on_row(rows)
-        if stop_when_flat and e2e < 1.1 * best:
+                return rows
+            ref = row.pop("_ref")
+            if warp and impl == "jax":
+                row.update(warp_vs_jax(row.pop("_m_c"), B, physics_steps))
+            row.pop("_m_c", None)
+            if cpu_peer:
+                row.update(peer_ratios(row, cpu_peer))
+            rows.append(row)
+            print(markdown([row]).splitlines()[2], flush=True)  # the row of the main table
+            if on_row is not None:
+                on_row(rows)
+            e2e = row["end_to_end_steps_per_s"]
+            flat.append(e2e < 1.1 * best[impl])
+            best[impl] = max(best[impl], e2e)
+        if stop_when_flat and flat and all(flat):
             break
-        best = max(best, e2e)
     return rows
+
+
+def _row(B, impl, dev, params, ticks, physics_steps, quick, mujoco_cores, wcfg,
+         progress_cost, ref) -> dict | None:  # fmt: skip
+    """One bench row (see `run`); ``{"error": ...}`` when batch B does not fit."""
+    try:
+        progs = programs(B, ticks=ticks, physics_steps=physics_steps, wcfg=wcfg,
+                         params=params, quiet=progress_cost)  # fmt: skip
+        if ref is None:  # CPU work, while no GPU program runs
+            steps = 5000 if quick else C_STEPS
+            ref = mujoco_c_steps_per_s(progs.m_c, steps=steps, cores=mujoco_cores)
+        compile_full, t_full = _timed(progs.full, *progs.full_args)
+        mem = _peak_bytes()
+        compile_phys, t_phys = _timed(progs.physics, *progs.physics_args)
+        t_quiet = _timed(progs.quiet, *progs.full_args, repeats=2)[1] if progress_cost else None
+        if progress_cost:  # the same number of repeats for both, interleaved
+            t_full = min(t_full, _timed(progs.full, *progs.full_args, repeats=2)[1])
+    except Exception as e:  # noqa: BLE001 - out of memory ends the doubling
+        if errors.is_out_of_memory(e):
+            return {"batch": B, "impl": impl, "device": dev, "error": "out of memory"}
+        raise
+    n_phys_full = B * ticks * rollout.RolloutConfig().physics_per_control
+    e2e = n_phys_full / t_full
+    phys_rate = B * physics_steps / t_phys
+    t_phys_equiv = n_phys_full / phys_rate
+    row = {
+        "batch": B,
+        "impl": impl,
+        "device": dev,
+        "physics_steps_per_s": phys_rate,
+        "end_to_end_steps_per_s": e2e,
+        "control_ticks_per_s": B * ticks / t_full,
+        "sim_seconds_per_wall_second": e2e * float(progs.m_c.opt.timestep),
+        "controller_share": max(0.0, 1.0 - t_phys_equiv / t_full),
+        "compile_s": compile_full,
+        "compile_physics_s": compile_phys,
+        "memory_per_rollout_bytes": (mem // B) if mem else None,
+        "mujoco_c_cores": ref["cores"],
+        "mujoco_c_physics_steps_per_s": ref["steps_per_s"],
+        "mujoco_c_steps_per_s_per_core": ref["per_core"],
+        "physics_speedup_vs_mujoco_c": phys_rate / ref["steps_per_s"],
+        "controller": controller_changes(wcfg),
+        "physics": physics_changes(params),
+        "_ref": ref,
+        "_m_c": progs.m_c,
+    }
+    if t_quiet is not None:
+        row["progress_cost"] = t_full / t_quiet - 1.0
+    return row
+
+
+def peer_ratios(row: dict, peer: dict) -> dict:
+    """The row's closed-loop control ticks/s over each CPU peer's total on this host."""
+    out = {}
+    for k in ("jax", "proxqp", "bound"):
+        total = peer.get(f"{k}_ticks_per_s")
+        if total:
+            out[f"speedup_vs_cpu_peer_{k}"] = row["control_ticks_per_s"] / total
+    return out
 
 
 def controller_changes(wcfg) -> dict:
@@ -435,18 +487,19 @@ def physics_changes(params) -> dict:
 
 def markdown(rows: list[dict]) -> str:
     head = (
-        "| batch | physics steps/s | end-to-end steps/s | sim-s/s | controller share | "
+        "| batch | impl | physics steps/s | end-to-end steps/s | sim-s/s | controller share | "
         "compile [s] | memory/rollout [MB] | MuJoCo C steps/s (cores) |\n"
-        "|---|---|---|---|---|---|---|---|\n"
+        "|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for r in rows:
+        impl = r.get("impl", "jax")
         if "error" in r:
-            lines.append(f"| {r['batch']} | {r['error']} | | | | | | |")
+            lines.append(f"| {r['batch']} | {impl} | {r['error']} | | | | | | |")
             continue
         mem = r["memory_per_rollout_bytes"]
         lines.append(
-            f"| {r['batch']} | {r['physics_steps_per_s']:,.0f} | "
+            f"| {r['batch']} | {impl} | {r['physics_steps_per_s']:,.0f} | "
             f"{r['end_to_end_steps_per_s']:,.0f} | {r['sim_seconds_per_wall_second']:.1f} | "
             f"{r['controller_share']:.0%} | {r['compile_s']:.0f} | "
             f"{'' if mem is None else f'{mem / 1e6:.1f}'} | "
@@ -454,6 +507,20 @@ def markdown(rows: list[dict]) -> str:
             f"({r.get('mujoco_c_cores', '')}) |"
         )
     out = head + "\n".join(lines) + "\n"
+    peer = [r for r in rows if "speedup_vs_cpu_peer_jax" in r]
+    if peer:
+        out += (
+            "\nThe closed loop against its CPU peer on this host (control ticks/s over the "
+            "peer's total on all cores):\n\n| batch | impl | ticks/s | over JAX-on-CPU | "
+            "over proxqp-on-CPU | over the compiled-CPU bound |\n|---|---|---|---|---|---|\n"
+        )
+        for r in peer:
+            out += (
+                f"| {r['batch']} | {r.get('impl', 'jax')} | {r['control_ticks_per_s']:,.0f} | "
+                f"{r['speedup_vs_cpu_peer_jax']:.1f}x | "
+                f"{r.get('speedup_vs_cpu_peer_proxqp', float('nan')):.1f}x | "
+                f"{r.get('speedup_vs_cpu_peer_bound', float('nan')):.1f}x |\n"
+            )
     cost = [r for r in rows if "progress_cost" in r]
     if cost:
         out += (

@@ -24,7 +24,8 @@ from mjx_landing.plant.robot import corner_contact_mujoco, measure_mujoco
 from mjx_landing.sim import rollout
 
 
-def _exact_solve(problem: qp_lib.QP) -> np.ndarray:
+def exact_solve(problem: qp_lib.QP) -> np.ndarray:
+    """The QP's optimum by proxqp (qpsolvers), float64."""
     import qpsolvers
 
     p = {k: None if v is None else np.asarray(v, np.float64) for k, v in problem._asdict().items()}
@@ -106,10 +107,12 @@ def simulate_mujoco(
     qvel0=None,
     exact_qp: bool = False,
     progress=None,
+    solve=None,
 ):
     """Run one rollout on MuJoCo C. Returns (Metrics, Log) as numpy, like the MJX path.
 
-    progress: optional callable(ticks_done, ticks_total).
+    progress: optional callable(ticks_done, ticks_total). solve: with ``exact_qp``, the
+    solver of the tick's QP (default `exact_solve`; the CPU peer times it).
     """
     d = rollout.initial_data(m_c, qpos0, qvel0)
     mon = rollout.Monitor(w.idx, w.rcfg, w.swing_foot_id, w.sp.dt)
@@ -136,7 +139,7 @@ def simulate_mujoco(
         row = row_at(i)
         if exact_qp:
             problem, refs, st = build_fn(rs, row, st)
-            x = _exact_solve(problem)
+            x = (solve or exact_solve)(problem)
             tau, met, ok, sample = exact_tail_fn(rs, row, st, met, refs, x)
         else:
             tau, st, met, ok, sample = tick_fn(rs, row, st, met)

@@ -28,7 +28,7 @@ from mjx_landing.control import controller as ctl
 from mjx_landing.control import gait as gait_lib
 from mjx_landing.control import wbc
 from mjx_landing.plant.robot import RobotIndex, measure_mjx
-from mjx_landing.sim import perturb, progress
+from mjx_landing.sim import perturb, physics, progress
 
 COLD_ITERATIONS = 30  # QP iterations of the cold solve that seeds the first warm start
 
@@ -67,7 +67,10 @@ class RolloutConfig:
 
 
 def pre_control(m: mjx.Model, d: mjx.Data) -> mjx.Data:
-    """Position and velocity stages of `mjx.forward` (what the controller reads)."""
+    """Position and velocity stages of `mjx.forward` (what the controller reads); on a
+    Warp model, MuJoCo Warp's ``step1`` (`sim.physics`)."""
+    if physics.is_warp(m):
+        return physics.warp_step1(m, d)
     d = mjx.fwd_position(m, d)
     d = mjx.sensor_pos(m, d)
     d = mjx.fwd_velocity(m, d)
@@ -75,7 +78,10 @@ def pre_control(m: mjx.Model, d: mjx.Data) -> mjx.Data:
 
 
 def post_control(m: mjx.Model, d: mjx.Data) -> mjx.Data:
-    """The rest of `mjx.step` after `pre_control`, with d.ctrl set by the controller."""
+    """The rest of `mjx.step` after `pre_control`, with d.ctrl set by the controller; on a
+    Warp model, MuJoCo Warp's ``step2``."""
+    if physics.is_warp(m):
+        return physics.warp_step2(m, d)
     d = mjx.fwd_actuation(m, d)
     d = mjx.fwd_acceleration(m, d)
     if d._impl.efc_J.size == 0:
@@ -451,16 +457,17 @@ class Monitor:
 def physics_substeps(m: mjx.Model, d1: mjx.Data, ctrl: jax.Array, n: int):
     """n physics steps holding ``ctrl``, from and to the split state of `pre_control`.
 
-    Returns the next split state and the contact list of the last step, the one its
-    force/torque readings saw: `pre_control` runs collision for the new state, so it is
-    taken before that.
+    Returns the next split state and what the last step's sensors saw
+    (`physics.readings`: the contact list its force/torque readings saw, or on Warp its
+    sensor data): `pre_control` runs collision for the new state, so they are taken
+    before that.
     """
 
     def step(carry, _):
         d = post_control(m, carry[0].replace(ctrl=ctrl))
-        return (pre_control(m, d), d._impl.contact), None
+        return (pre_control(m, d), physics.readings(d)), None
 
-    return jax.lax.scan(step, (d1, d1._impl.contact), None, length=n)[0]
+    return jax.lax.scan(step, (d1, physics.readings(d1)), None, length=n)[0]
 
 
 def make_tick(m: mjx.Model, w: Walker):  # noqa: D103
@@ -499,7 +506,7 @@ def make_tick(m: mjx.Model, w: Walker):  # noqa: D103
             )
             # Freeze a failed rollout in its last valid state: nothing it does afterwards
             # can reach the metrics or, through NaN, anything else.
-            kept = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), nxt, (d1, contact))
+            kept = physics.keep(ok, nxt, (d1, contact))
         return (kept, st, met, vp), sample
 
     return tick
@@ -507,8 +514,8 @@ def make_tick(m: mjx.Model, w: Walker):  # noqa: D103
 
 def split_initial(m: mjx.Model, d0: mjx.Data):
     """The carry's physics part for `make_tick` from MJX data after `mj_forward`: the
-    split state, and d0's own contacts (what its sensors saw)."""
-    return pre_control(m, d0), d0._impl.contact
+    split state, and d0's own readings (what its sensors saw)."""
+    return pre_control(m, d0), physics.readings(d0)
 
 
 def initial_data(m_c: mujoco.MjModel, qpos=None, qvel=None) -> mujoco.MjData:
@@ -575,7 +582,8 @@ def make_simulate(w: Walker):
         vp = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), vp)
         row0 = jax.tree_util.tree_map(lambda a: a[0], xs)
         phys = split_initial(m, d0)
-        rs = measure_mjx(m, phys[0], w.idx)
+        # (Warp's step1 zeroed the sensor data: the readings come from d0)
+        rs = measure_mjx(m, phys[0], w.idx, phys[1] if physics.is_warp(m) else None)
         st = ctl.initial_ctrl_state(rs)
         refs, _ = ctl.walk_refs(w.sp, row0, rs, st, vp)
         # A well-converged cold solve seeds the warm start of the first tick.

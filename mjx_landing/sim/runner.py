@@ -37,7 +37,7 @@ from mjx_landing.config.variants import VARIANTS, parse_variant
 from mjx_landing.control import controller as ctl
 from mjx_landing.errors import InvalidConfig
 from mjx_landing.plant import terrain as terrain_lib
-from mjx_landing.sim import perturb, progress, rollout, sharding
+from mjx_landing.sim import perturb, physics, progress, rollout, sharding
 from mjx_landing.sim.walk import WalkSetup
 
 
@@ -242,6 +242,8 @@ class ChunkRunner:
         self.gait_overrides = dict(gait_overrides or {})
         self.wcfg = wcfg
         self.params = params
+        # the MJX implementation that steps the physics (`sim.physics`): the robot model's
+        self.impl = physics.check_impl(getattr(params, "impl", "jax"))
         self.experiments = None if experiments is None else experiment_terrains(experiments)
         self._cache: dict[tuple, ChunkProgram] = {}
         # (terrain ref, overrides, steps) -> cache key: a chunk that hits the cache does
@@ -291,13 +293,19 @@ class ChunkRunner:
         )
         # mjx puts on jax.devices()[0], which another process owns under jax.distributed
         dev = self.devices[0]
-        mx = mjx.put_model(m_c, device=dev)
+        impl = self.impl
+        if impl == "warp" and (perturbed or len(self.devices) > 1):
+            raise InvalidConfig(
+                "physics impl = warp runs unperturbed sweeps on one device; use impl = jax "
+                "for perturbations or several devices."
+            )
+        mx = mjx.put_model(m_c, device=dev, impl=impl)
         w = setup.walker(mx)
         sim = rollout.make_simulate(w)
         sched = rollout.pad_schedule(w, setup.schedule)
         B = self.compiled_batch_size
-        d1 = mjx.put_data(m_c, rollout.initial_data(m_c), device=dev)  # = initial_batch()
-        d0 = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (B,) + a.shape), d1)
+        d1 = physics.put_data(m_c, rollout.initial_data(m_c), impl, B, device=dev)
+        d0 = physics.broadcast(d1, B)
         trials = np.zeros(B, int)
         mx_b, in_axes = terrain_lib.batch_model(
             mx, ids, terrain_lib.sample_batch(preset, layout, 0, trials)
@@ -315,7 +323,7 @@ class ChunkRunner:
         nd = len(self.devices)
         if nd == 1:
             shardings = None
-            fn = jax.jit(jax.vmap(sim, in_axes=axes))
+            fn = jax.jit(physics.vmap_warp(sim) if impl == "warp" else jax.vmap(sim, in_axes=axes))
             d0, sched = jax.device_put((d0, sched), dev)
             mx_b, vp = jax.device_put((mx_b, vp), dev)
         else:
