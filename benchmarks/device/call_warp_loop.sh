@@ -6,6 +6,9 @@
 #                 peer rows on every host core (PEER ticks each; 0 leaves them out)
 #   STAGE=table2  Table II at N terrains per experiment on Warp physics (the settings of
 #                 reports/table2_gpu_h100_n1000_fast, its JAX run, to compare verdicts)
+#   STAGE=profile where the Warp loop's device time goes, part by part of the tick
+#                 (benchmarks/profile_scan.py at B rollouts): the controller's share after
+#                 the physics moved to Warp, what a fused QP kernel has to win
 [ -f /tmp/keep/site/mujoco/__init__.py ] || { echo "call 1's /tmp/keep/ is gone: not the same machine"; exit 3; }
 if [ ! -f /tmp/keep/site/warp/bin/warp.so ]; then
   cat /tmp/keep/warp.so.xz.part_aa .warpb/warp.so.xz.part_ab > /tmp/warp.so.xz \
@@ -27,5 +30,10 @@ bench)
 table2)
   timed timeout ${T:-570} $M table2 --terrains ${N:-1000} --physics impl=warp \
     --out $OUT/table2_warp_n${N:-1000} --no-progress 2>&1 | grep -v "$F" | tail -40
+  ;;
+profile)
+  XLA_FLAGS=--xla_gpu_enable_command_buffer= timed timeout ${T:-560} python3 \
+    benchmarks/profile_scan.py --batch ${B:-16384} --ticks ${TICKS:-200} --physics impl=warp \
+    --variant qp_iterations=4 2>&1 | grep -v "$F" | tee $OUT/profile_warp.log | tail -40
   ;;
 esac

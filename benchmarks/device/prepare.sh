@@ -27,8 +27,11 @@ $DL -d "$tmp" warp-lang==$WARP
 (cd "$tmp" && unzip -q warp_lang-*.whl && rm -rf warp/examples warp/tests \
   && tar cJf warp_py.tar.xz --exclude=warp/bin warp warp_lang-*.dist-info \
   && xz -9e -T0 -c warp/bin/warp.so > warp.so.xz)
-# The first half as large as call 1 allows next to .whl_min and the tracked files.
-split -b 38500000 -d -a 1 "$tmp/warp.so.xz" "$tmp/part_"
+# The first half as large as call 1 allows next to .whl_min and the tracked files (one
+# call carries 64 MiB = 67,108,864 bytes; 1 MB kept spare).
+tracked=$(git ls-files -z | xargs -0 du -cb | tail -1 | cut -f1)
+whl=$(du -cb .whl_min/*.whl | tail -1 | cut -f1)
+split -b $(( 67108864 - 1000000 - tracked - whl )) -d -a 1 "$tmp/warp.so.xz" "$tmp/part_"
 mv "$tmp/part_0" .warpa/warp.so.xz.part_aa
 cat "$tmp"/part_[1-9] > .warpb/warp.so.xz.part_ab
 cp "$tmp/warp_py.tar.xz" .warpb/
