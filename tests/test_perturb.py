@@ -226,6 +226,42 @@ def test_sensitivity_verdicts_follow_the_intervals_and_the_paired_test(tmp_path)
     assert "reversed under bad" in md and {p.name for p in paths} >= {"sensitivity.png"}
 
 
+def _ladder(n: int) -> tuple[pd.DataFrame, dict]:
+    """A margin run under two perturbations: FF walks terrain t up to severity
+    1 + t / n, HS up to 2 + t / n nominally and up to 0.5 + t / n under "bad"."""
+    sev = {f"s{s:g}": float(s) for s in np.linspace(0.0, 3.0, 7)}
+    limit = {("nominal", "FF"): 1.0, ("nominal", "HS"): 2.0, ("bad", "FF"): 1.0,
+             ("bad", "HS"): 0.5}  # fmt: skip
+    rows = [
+        {"experiment": e, "variant": v, "gains": "proposed", "trial": t, "perturbation": p,
+         "success": s < limit[(p, v)] + t / n}
+        for (p, v) in limit for e, s in sev.items() for t in range(n)
+    ]  # fmt: skip
+    return pd.DataFrame(rows), sev
+
+
+def test_the_margin_under_perturbations_ranks_the_variants_by_s50(tmp_path):
+    from mjx_landing.analysis import sensitivity
+
+    df, sev = _ladder(20)
+    ranks, pairs = sensitivity.s50_table(df, sev, n_boot=200)
+    r = ranks.set_index("perturbation")
+    assert r.loc["nominal", "ranking"] == "HS > FF" and r.loc["nominal", "same_ranking"]
+    assert r.loc["bad", "ranking"] == "FF > HS" and not r.loc["bad", "same_ranking"]
+    assert r.loc["nominal", "s50 HS"] == pytest.approx(2.5, abs=0.1)
+    p = pairs.set_index(["perturbation", "a", "b"])
+    assert p.loc[("nominal", "HS", "FF"), "verdict"] == "holds"
+    assert p.loc[("bad", "HS", "FF"), "verdict"] == "reversed"
+    assert p.loc[("bad", "HS", "FF"), "change"] == pytest.approx(-1.5, abs=0.2)
+    paths = sensitivity.write_margin_run(tmp_path, df, sev, {"setup": "synthetic"})
+    names = {q.name for q in paths}
+    assert {"margin.md", "s50_sensitivity.md", "s50_sensitivity.csv"} <= names
+    md = (tmp_path / "s50_sensitivity.md").read_text()
+    assert "| bad | FF > HS | NO |" in md
+    # the margin itself is the nominal's: HS's s50 there is 2.5, not a mix with "bad"
+    assert "2.5" in (tmp_path / "margin.md").read_text()
+
+
 def test_a_perturbed_program_takes_the_fields_per_rollout():
     """The chunk program of a perturbed sweep vmaps the perturbed model fields and traces
     the perturbations; the unperturbed program of the same terrain does neither."""

@@ -33,7 +33,13 @@ from mjx_landing.config import files  # noqa: E402
 from mjx_landing.config.perturbations import NOMINAL  # noqa: E402
 from mjx_landing.config.variants import HAC_VARIANTS, standard_pairs  # noqa: E402
 
-__all__ = ["sensitivity_table", "write_sensitivity"]
+__all__ = [
+    "s50_table",
+    "sensitivity_table",
+    "write_margin_run",
+    "write_s50_sensitivity",
+    "write_sensitivity",
+]
 
 _VERDICT_COLOR = {"holds": "tab:green", "not shown": "tab:gray", "reversed": "tab:red"}
 
@@ -208,3 +214,112 @@ def write_sensitivity(
         summary = ["", "## Verdicts that differ from the nominal", "", *(flips or ["- none"])]
     md = files.write_text(out / "sensitivity.md", "\n".join([*head, body, *summary, ""]))
     return [p for p in (md, csv, png) if p is not None]
+
+
+def s50_table(
+    df: pd.DataFrame, severities: Mapping[str, float], n_boot: int = 2000, seed: int = 0,
+    alpha: float = 0.05,
+) -> tuple[pd.DataFrame, pd.DataFrame]:  # fmt: skip
+    """The robustness margin under each perturbation, from a margin run with a
+    ``perturbations`` axis (`analysis.margin`: one experiment per severity level).
+
+    Returns (ranking, pairs). ``ranking``: per perturbation (nominal first) the s50 of
+    every variant, ``ranking`` (the variants by s50, highest first) and ``same_ranking``
+    (as the nominal's). ``pairs``: per perturbation and conclusion (`standard_pairs`)
+    the paired s50 difference a - b with its bootstrap interval over terrains, its
+    ``verdict`` (holds: the interval above 0; reversed: below 0; not shown) and
+    ``change``, the difference minus the nominal's. The bootstrap draws the same terrains
+    under every perturbation (``seed``)."""
+    from mjx_landing.analysis import margin
+
+    stats.require_columns(df, ["perturbation"], "the s50 sensitivity table")
+    perts = sorted(dict.fromkeys(df["perturbation"]), key=lambda p: p != NOMINAL)
+    ranks, pairs = [], []
+    nominal_order: list[str] | None = None
+    nominal_diff: dict[tuple[str, str], float] = {}
+    for pert in perts:
+        frame = margin.results_frame(df[df["perturbation"] == pert], severities)
+        names = list(dict.fromkeys(frame["variant"]))
+        per, paired = margin.margin_table(
+            frame, n_boot, seed, pairs=standard_pairs(names), alpha=alpha
+        )
+        order = list(per.sort_values("s50", ascending=False, kind="stable")["variant"])
+        if pert == NOMINAL or nominal_order is None:
+            nominal_order = order
+        ranks.append({
+            "perturbation": pert, "ranking": " > ".join(order),
+            "same_ranking": order == nominal_order,
+            **{f"s50 {r.variant}": float(r.s50) for r in per.itertuples()},
+        })  # fmt: skip
+        for r in paired.itertuples():
+            verdict = "holds" if r.lo > 0 else "reversed" if r.hi < 0 else "not shown"
+            key = (r.a, r.b)
+            if pert == NOMINAL:
+                nominal_diff[key] = float(r.diff)
+            pairs.append({
+                "perturbation": pert, "a": r.a, "b": r.b, "diff": float(r.diff),
+                "lo": float(r.lo), "hi": float(r.hi), "p_value": float(r.p_value),
+                "verdict": verdict,
+                "change": float(r.diff) - nominal_diff[key]
+                if pert != NOMINAL and key in nominal_diff else np.nan,
+            })  # fmt: skip
+    return pd.DataFrame(ranks), pd.DataFrame(pairs)
+
+
+def write_s50_sensitivity(
+    out_dir: str | Path, df: pd.DataFrame, severities: Mapping[str, float],
+    meta: Mapping[str, object] | None = None,
+) -> list[Path]:  # fmt: skip
+    """Write ``s50_sensitivity.md`` and ``s50_sensitivity.csv`` (the pairs) of
+    `s50_table` into ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ranks, pairs = s50_table(df, severities)
+    csv = files.write_text(out / "s50_sensitivity.csv", pairs.to_csv(index=False))
+    cell = [
+        f"{r.diff:+.2f} [{r.lo:+.2f}, {r.hi:+.2f}] {r.verdict}"
+        + (f"; change {r.change:+.2f}" if np.isfinite(r.change) else "")
+        for r in pairs.itertuples()
+    ]
+    wide = pairs.assign(conclusion=pairs["a"] + " vs " + pairs["b"], cell=cell).pivot_table(
+        index="perturbation", columns="conclusion", values="cell", aggfunc="first", sort=False
+    )
+    wide = wide.reindex(columns=list(dict.fromkeys(pairs["a"] + " vs " + pairs["b"])))
+    table = ranks[["perturbation", "ranking", "same_ranking"]].merge(
+        wide.reset_index(), on="perturbation", how="left"
+    )
+    table["same_ranking"] = table["same_ranking"].map({True: "yes", False: "NO"})
+    n = df.groupby("perturbation")["trial"].nunique()
+    md = [
+        "# The robustness margin s50 under perturbations",
+        "",
+        *(f"- {k}: {v}" for k, v in (meta or {}).items()),
+        f"- terrains per perturbation: {int(n.min())}..{int(n.max())}; severity levels: "
+        f"{len(severities)}",
+        "",
+        "How to read: *ranking* orders the variants by s50 (the severity at 50 % success, "
+        "`margin.md`) under each perturbation, *same_ranking* compares it with the "
+        "nominal's; each other cell is the paired s50 difference a - b with its 95 % "
+        "bootstrap interval over terrains, *holds* where the interval lies above 0, "
+        "*reversed* below 0, *not shown* otherwise, and its change against the nominal.",
+        "",
+        markdown_table(table.fillna("—")),
+        "",
+    ]
+    return [files.write_text(out / "s50_sensitivity.md", "\n".join(md)), csv]
+
+
+def write_margin_run(
+    out_dir: str | Path, df: pd.DataFrame, severities: Mapping[str, float],
+    meta: Mapping[str, object] | None = None,
+) -> list[Path]:  # fmt: skip
+    """The report of a margin run: `margin.write_margin` (of the nominal rows where the
+    run has a perturbations axis) and, with perturbations, `write_s50_sensitivity`."""
+    from mjx_landing.analysis import margin
+
+    perturbed = "perturbation" in df.columns and df["perturbation"].nunique() > 1
+    base = df[df["perturbation"] == NOMINAL] if perturbed else df
+    paths = margin.write_margin(out_dir, margin.results_frame(base, severities), meta)
+    if perturbed:
+        paths += write_s50_sensitivity(out_dir, df, severities, meta)
+    return paths

@@ -41,8 +41,35 @@ def add_parser(subparsers) -> None:
     p.add_argument("--terrain", default="exp2", help="terrain preset (default: exp2)")
     p.add_argument("--gains", default=None, help=f"{common.GAINS_HELP} (default: proposed)")
     p.add_argument("--chunk-size", type=int, default=None, help="rollouts per chunk")
+    p.add_argument(
+        "--perturbations", default=None, metavar="SWEEP[:NAME,...]",
+        help="also walk the ladder under the perturbations of a sweep file (e.g. "
+        "sensitivity, or sensitivity:mu0.4,mass+10 for some of them): "
+        "s50_sensitivity.md ranks the variants by s50 under each",
+    )  # fmt: skip
     sweep_cli.run_flags(p)
     p.set_defaults(func=cmd_margin)
+
+
+def perturbations_arg(text: str) -> list[dict]:
+    """``SWEEP[:NAME,...]`` -> the perturbations (as spec tables) of that sweep file, all
+    of them or the named ones; `InvalidConfig` for a name the file does not have."""
+    from mjx_landing.campaign import spec
+    from mjx_landing.config.perturbations import NOMINAL
+    from mjx_landing.errors import InvalidConfig
+
+    ref, _, names = text.partition(":")
+    have = [p for p in spec.load_sweep(ref).perturbations if p.name != NOMINAL]
+    if not have:
+        raise InvalidConfig(f"--perturbations {ref}: that sweep has no perturbations.")
+    want = [n.strip() for n in names.split(",") if n.strip()]
+    unknown = sorted(set(want) - {p.name for p in have})
+    if unknown:
+        raise InvalidConfig(
+            f"--perturbations: {ref} has no perturbation {', '.join(map(repr, unknown))}; "
+            f"it has {', '.join(p.name for p in have)}."
+        )
+    return [p.to_spec() for p in have if not want or p.name in want]
 
 
 def levels(k: int, s_max: float) -> list[float]:
@@ -80,18 +107,23 @@ def margin_spec(args: argparse.Namespace, terrains: int):
     if getattr(args, "setup", None) is not None:
         d["setup"] = args.setup
     common.physics_into(args, d)
+    if getattr(args, "perturbations", None):
+        d["perturbations"] = perturbations_arg(args.perturbations)
     return spec.SweepSpec.from_dict(d, "mjx-landing margin")
 
 
 def _write(df, out: Path, spec, title: str, head: dict, finalize) -> str:
-    from mjx_landing.analysis import margin
+    from mjx_landing.analysis import sensitivity
 
     sev = {e.name: float(e.overrides_dict["severity"]) for e in spec.experiments}
     meta = {**head, "terrain": spec.experiments[0].terrain}
     # What `report DIR` needs to write the same files again.
     finalize({"kind": "margin", "title": title, "meta": meta, "severities": sev})
-    paths = margin.write_margin(out, margin.results_frame(df, sev), meta)
-    return f"wrote {', '.join(str(p) for p in paths)}\n" + (out / "margin.md").read_text()
+    paths = sensitivity.write_margin_run(out, df, sev, meta)
+    text = (out / "margin.md").read_text()
+    if (out / "s50_sensitivity.md").exists() and len(paths) > 3:
+        text += "\n" + (out / "s50_sensitivity.md").read_text()
+    return f"wrote {', '.join(str(p) for p in paths)}\n" + text
 
 
 def cmd_margin(args: argparse.Namespace) -> int:

@@ -553,10 +553,9 @@ def _rebuild_other(out: Path, df) -> list | None:
     except (OSError, ValueError):
         return None
     if rec.get("kind") == "margin":
-        from mjx_landing.analysis import margin
+        from mjx_landing.analysis import sensitivity
 
-        frame = margin.results_frame(df, rec["severities"])
-        return margin.write_margin(out, frame, rec.get("meta"))
+        return sensitivity.write_margin_run(out, df, rec["severities"], rec.get("meta"))
     if rec.get("kind") == "impacts":
         from mjx_landing.analysis import impacts
 
