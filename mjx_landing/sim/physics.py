@@ -213,9 +213,9 @@ def vmap_warp(fn, rest_axes=(None, 0), n_out: int = 3, fields=TERRAIN_FIELDS):
 
     def batched(m, d0, *rest):
         per = {k: getattr(m, k) for k in fields}
-        leaves, tree = jax.tree_util.tree_flatten(d0)
-        axes = jax.tree_util.tree_leaves(data_axes(d0), is_leaf=lambda x: x is None)
-        axes = [None if a is None else 0 for a in axes]
+        with_path, tree = jax.tree_util.tree_flatten_with_path(d0)
+        leaves = [leaf for _, leaf in with_path]
+        axes = [None if _batched_field(p) is False else 0 for p, _ in with_path]
 
         def one(f, d_leaves, *r):
             out = fn(m.tree_replace(f), tree.unflatten(d_leaves), *r)
