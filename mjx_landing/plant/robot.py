@@ -345,7 +345,9 @@ def measure_mjx(m: mjx.Model, d: mjx.Data, idx: RobotIndex, contact=None) -> Rob
     com = d.subtree_com[root]
     # Centroidal momentum: cinert and cvel are expressed about the root's subtree CoM,
     # so the sum of body momenta is the centroidal momentum [angular; linear].
-    cinert = d._impl.cinert if getattr(m, "impl", None) == mjx.Impl.WARP else d.cinert
+    # (MJX 4.1 keeps cinert in the implementation's part of the data; earlier, public)
+    cinert = getattr(d._impl, "cinert", None)
+    cinert = d.cinert if cinert is None else cinert
     mom = jax.vmap(mjx_math.inert_mul)(cinert, d.cvel).sum(axis=0)
     com_vel = mom[3:] / idx.mass
     angmom = mom[:3]
