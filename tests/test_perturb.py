@@ -260,6 +260,9 @@ def test_the_margin_under_perturbations_ranks_the_variants_by_s50(tmp_path):
     assert "| bad | FF > HS | NO |" in md
     # the margin itself is the nominal's: HS's s50 there is 2.5, not a mix with "bad"
     assert "2.5" in (tmp_path / "margin.md").read_text()
+    # on a few terrains the rankings stand, but no difference is claimed
+    few = sensitivity.s50_table(*_ladder(5), n_boot=200)[1]
+    assert set(few["verdict"]) == {"not shown"} and (few["n_terrains"] == 5).all()
 
 
 def test_a_perturbed_program_takes_the_fields_per_rollout():

@@ -252,12 +252,17 @@ def s50_table(
             **{f"s50 {r.variant}": float(r.s50) for r in per.itertuples()},
         })  # fmt: skip
         for r in paired.itertuples():
+            # Below margin.FEW_TERRAINS terrains the bootstrap redraws the same few, and
+            # its interval is no evidence (margin.md says so too): nothing is shown.
             verdict = "holds" if r.lo > 0 else "reversed" if r.hi < 0 else "not shown"
+            if r.n_common < margin.FEW_TERRAINS:
+                verdict = "not shown"
             key = (r.a, r.b)
             if pert == NOMINAL:
                 nominal_diff[key] = float(r.diff)
             pairs.append({
                 "perturbation": pert, "a": r.a, "b": r.b, "diff": float(r.diff),
+                "n_terrains": int(r.n_common),
                 "lo": float(r.lo), "hi": float(r.hi), "p_value": float(r.p_value),
                 "verdict": verdict,
                 "change": float(r.diff) - nominal_diff[key]
@@ -274,6 +279,8 @@ def write_s50_sensitivity(
     `s50_table` into ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    from mjx_landing.analysis import margin
+
     ranks, pairs = s50_table(df, severities)
     csv = files.write_text(out / "s50_sensitivity.csv", pairs.to_csv(index=False))
     cell = [
@@ -301,7 +308,9 @@ def write_s50_sensitivity(
         "`margin.md`) under each perturbation, *same_ranking* compares it with the "
         "nominal's; each other cell is the paired s50 difference a - b with its 95 % "
         "bootstrap interval over terrains, *holds* where the interval lies above 0, "
-        "*reversed* below 0, *not shown* otherwise, and its change against the nominal.",
+        "*reversed* below 0, *not shown* otherwise (and on fewer than "
+        f"{margin.FEW_TERRAINS} terrains, where a bootstrap interval is no evidence), and its "
+        "change against the nominal.",
         "",
         markdown_table(table.fillna("—")),
         "",
