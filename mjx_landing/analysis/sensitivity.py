@@ -224,7 +224,8 @@ def s50_table(
     ``perturbations`` axis (`analysis.margin`: one experiment per severity level).
 
     Returns (ranking, pairs). ``ranking``: per perturbation (nominal first) the s50 of
-    every variant, ``ranking`` (the variants by s50, highest first) and ``same_ranking``
+    every variant, ``ranking`` (the variants by s50, highest first; ``=`` joins equal
+    ones) and ``same_ranking``
     (as the nominal's). ``pairs``: per perturbation and conclusion (`standard_pairs`)
     the paired s50 difference a - b with its bootstrap interval over terrains, its
     ``verdict`` (holds: the interval above 0; reversed: below 0; not shown) and
@@ -243,11 +244,11 @@ def s50_table(
         per, paired = margin.margin_table(
             frame, n_boot, seed, pairs=standard_pairs(names), alpha=alpha
         )
-        order = list(per.sort_values("s50", ascending=False, kind="stable")["variant"])
+        order = _ranking(per)
         if pert == NOMINAL or nominal_order is None:
             nominal_order = order
         ranks.append({
-            "perturbation": pert, "ranking": " > ".join(order),
+            "perturbation": pert, "ranking": order,
             "same_ranking": order == nominal_order,
             **{f"s50 {r.variant}": float(r.s50) for r in per.itertuples()},
         })  # fmt: skip
@@ -269,6 +270,18 @@ def s50_table(
                 if pert != NOMINAL and key in nominal_diff else np.nan,
             })  # fmt: skip
     return pd.DataFrame(ranks), pd.DataFrame(pairs)
+
+
+def _ranking(per: pd.DataFrame) -> str:
+    """The variants by s50, highest first: ``A > B = C`` (equal s50 tie, in Table II
+    order)."""
+    d = per.sort_values("s50", ascending=False, kind="stable")
+    out, last = "", None
+    for v, s50 in zip(d["variant"], d["s50"], strict=True):
+        if last is not None:
+            out += " = " if np.isclose(s50, last, rtol=0.0, atol=1e-9) else " > "
+        out, last = out + v, s50
+    return out
 
 
 def write_s50_sensitivity(
