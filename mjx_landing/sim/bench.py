@@ -92,10 +92,13 @@ def physics_only(steps: int):
     runner's data is in), so the two rates compare the same calls."""
 
     def run(m, d):
+        if physics.is_warp(m):
+            step = lambda m, d: rollout.pre_control(m, rollout.post_control(m, d))  # noqa: E731
+        else:
+            step = mjx.step
+
         def body(d, _):
-            if physics.is_warp(m):
-                return rollout.pre_control(m, rollout.post_control(m, d)), None
-            return mjx.step(m, d), None
+            return step(m, d), None
 
         return jax.lax.scan(body, d, None, length=steps)[0].qpos
 
@@ -170,11 +173,7 @@ def _peak_bytes() -> int | None:
     return None if not stats else int(stats.get("peak_bytes_in_use", 0))
 
 
-def warp_available() -> bool:
-    """Whether MJX's Warp implementation can run here (warp-lang importable)."""
-    import importlib.util
-
-    return importlib.util.find_spec("warp") is not None
+warp_available = physics.warp_available
 
 
 def same_scene_physics(m_c, B: int, steps: int, impl: str) -> dict:
@@ -410,7 +409,7 @@ def run(
 
 
 def _row(B, impl, dev, params, ticks, physics_steps, quick, mujoco_cores, wcfg,
-         progress_cost, ref) -> dict | None:  # fmt: skip
+         progress_cost, ref) -> dict:  # fmt: skip
     """One bench row (see `run`); ``{"error": ...}`` when batch B does not fit."""
     try:
         progs = programs(B, ticks=ticks, physics_steps=physics_steps, wcfg=wcfg,

@@ -40,8 +40,7 @@ import mujoco
 from mujoco import mjx
 
 from mjx_landing.errors import InvalidConfig
-
-IMPLS = ("jax", "warp")
+from mjx_landing.plant.params import PHYSICS_IMPLS as IMPLS
 
 
 def warp_available() -> bool:
@@ -133,11 +132,13 @@ def readings(d):
     return d.sensordata if is_warp(d) else d._impl.contact
 
 
-def _batched_field(path) -> bool | None:
+def _shared(path) -> bool:
+    """Whether the Warp data field at tree ``path`` is one for the whole batch (the
+    contact buffer), not one per rollout."""
     from mujoco.mjx.warp import ffi
     from mujoco.mjx.warp import types as mjxw_types
 
-    return ffi._get_mapping_from_tree_path(path, mjxw_types._BATCH_DIM["Data"])
+    return ffi._get_mapping_from_tree_path(path, mjxw_types._BATCH_DIM["Data"]) is False
 
 
 def keep(ok, new, old):
@@ -155,28 +156,16 @@ def keep(ok, new, old):
         return jax.tree_util.tree_map(sel, d_new, d_old), r
 
     def pick(path, a, b):
-        return sel(a, b) if _batched_field(path) is not False else a
+        return a if _shared(path) else sel(a, b)
 
     return jax.tree_util.tree_map_with_path(pick, d_new, d_old), r
 
 
-def data_axes(d):
-    """vmap ``in_axes`` of a batch of data made by `broadcast`: 0, except None on Warp's
-    shared fields."""
-    if not is_warp(d):
-        return 0
-    return jax.tree_util.tree_map_with_path(
-        lambda p, _: None if _batched_field(p) is False else 0, d
-    )
-
-
 def broadcast(d, B: int):
     """A batch of B copies of one rollout's data (Warp's shared fields stay single)."""
-    if not is_warp(d):
-        return jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (B,) + a.shape), d)
-    axes = data_axes(d)
-    return jax.tree_util.tree_map(
-        lambda a, ax: a if ax is None else jnp.broadcast_to(a, (B,) + a.shape), d, axes
+    warp = is_warp(d)
+    return jax.tree_util.tree_map_with_path(
+        lambda p, a: a if warp and _shared(p) else jnp.broadcast_to(a, (B,) + a.shape), d
     )
 
 
@@ -207,7 +196,7 @@ def vmap_warp(fn, rest_axes=(None, 0), n_out: int = 3, fields=TERRAIN_FIELDS):
     default. An axes tree shaped like a Warp ``mjx.Model`` or ``mjx.Data`` cannot hold
     None (MJX's pytrees make a None field static), so the model goes in unbatched with
     each rollout's ``fields`` put into it inside the vmap, and the data goes as its list
-    of leaves, with None on the fields the batch shares (`data_axes`). ``n_out``: fn
+    of leaves, with None on the fields the batch shares (`_shared`). ``n_out``: fn
     returns a tuple of that many, the last of them data (`rollout.make_simulate`: met,
     log, final data), returned the same way; 0: one array with the rollout axis."""
 
@@ -215,7 +204,7 @@ def vmap_warp(fn, rest_axes=(None, 0), n_out: int = 3, fields=TERRAIN_FIELDS):
         per = {k: getattr(m, k) for k in fields}
         with_path, tree = jax.tree_util.tree_flatten_with_path(d0)
         leaves = [leaf for _, leaf in with_path]
-        axes = [None if _batched_field(p) is False else 0 for p, _ in with_path]
+        axes = [None if _shared(p) else 0 for p, _ in with_path]
 
         def one(f, d_leaves, *r):
             out = fn(m.tree_replace(f), tree.unflatten(d_leaves), *r)
