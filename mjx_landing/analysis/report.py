@@ -9,7 +9,9 @@ Files written by :func:`write_table2` into ``out_dir``:
 - ``table2.csv``: the long cell table (experiment, variant, gains, label, k, n, p, lo, hi,
   cell, failures, median metrics), one row per experiment x variant x gain set;
 - ``table2.md``: title, run metadata, how to read, the wide Table II, the paired exact
-  McNemar comparisons, the paper's Table II for reference, failure modes and metric medians;
+  McNemar comparisons, a verdict on each of the paper's claims
+  (:mod:`mjx_landing.analysis.claims`), the paper's Table II for reference, failure modes
+  and metric medians;
 - ``success_vs_severity.png``: success ratio (CI error bars) per severity bin, one line per
   variant, one panel per experiment;
 - ``report.html``: ``table2.md`` as one self-contained page (figures embedded, videos of
@@ -30,6 +32,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from mjx_landing.analysis import claims as claims_lib  # noqa: E402
 from mjx_landing.analysis import html, severity, stats  # noqa: E402
 from mjx_landing.config import files  # noqa: E402
 from mjx_landing.config import gains as gains_lib  # noqa: E402
@@ -184,6 +187,26 @@ def _paper_md(method: str = "wilson", alpha: float = 0.05) -> str:
         f"interval is {_ci_text(5, method, alpha)} and {_ci_text(10, method, alpha)}.",
     ]
     return "\n".join(lines)
+
+
+def _claims_md(claims: pd.DataFrame, alpha: float) -> list[str]:
+    """The section on the paper's claims: the rules in brief and the verdicts."""
+    if claims.empty:
+        return []
+    return [
+        "## The paper's claims",
+        "",
+        "Each claim the paper makes of its Table II, judged on these results by the rules of "
+        "`mjx_landing.analysis.claims`. Comparisons pair variants by terrain (exact McNemar, "
+        f"Holm-adjusted within a claim, significant at p < {alpha:g}). `reproduced`: the claim "
+        "holds (a claim that one variant beats another only when significant; a claim of "
+        f"near 0 only when the whole interval lies at or below {claims_lib.NEAR_ZERO:.0%}); "
+        "`contradicted`: the opposite holds significantly; `inconclusive`: neither, which is "
+        "what few terrains give.",
+        "",
+        markdown_table(claims),
+        "",
+    ]
 
 
 def _ci_text(k: int, method: str, alpha: float) -> str:
@@ -373,6 +396,7 @@ def write_table2(
         "",
         _comparison_md(comp),
         "",
+        *_claims_md(claims_lib.table2_claims(df, method=method, alpha=alpha), alpha),
         "## Paper's Table II (reference)",
         "",
         _paper_md(method, alpha),

@@ -81,7 +81,6 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 from statsmodels.stats.contingency_tables import mcnemar as _sm_mcnemar
-from statsmodels.stats.multitest import multipletests as _sm_multipletests
 from statsmodels.stats.proportion import proportion_confint as _sm_proportion_confint
 
 from mjx_landing.config.variants import HAC_VARIANTS, NO_GAINS, VARIANTS, standard_pairs
@@ -101,6 +100,7 @@ __all__ = [
     "cell_table",
     "comparisons",
     "format_cell",
+    "holm",
     "mcnemar_exact",
     "normalize_results",
     "paired",
@@ -421,6 +421,20 @@ def paired(
     )
 
 
+def holm(p: Sequence[float]) -> np.ndarray:
+    """Holm's step-down adjustment of the p values ``p`` (NaN stays NaN, not counted)."""
+    p = np.asarray(p, dtype=float)
+    out = np.full(p.shape, np.nan)
+    ok = np.flatnonzero(np.isfinite(p))
+    m = ok.size
+    if m == 0:
+        return out
+    order = ok[np.argsort(p[ok], kind="stable")]
+    adj = np.minimum(1.0, (m - np.arange(m)) * p[order])
+    out[order] = np.maximum.accumulate(adj)
+    return out
+
+
 # --------------------------------------------------------------------------- tables
 
 
@@ -596,8 +610,8 @@ def comparisons(df: pd.DataFrame, on: str = "terrain_id") -> pd.DataFrame:
             )
         if exp_rows:
             p = np.array([r["p_value"] for r in exp_rows])
-            holm = _sm_multipletests(p, method="holm")[1]
-            for r, ph in zip(exp_rows, holm, strict=True):
+            holm_p = holm(p)
+            for r, ph in zip(exp_rows, holm_p, strict=True):
                 r["p_holm"] = float(ph)
         rows.extend(exp_rows)
     cols = ["experiment", "a", "b", "n_pairs", "a_only", "b_only", "p_value", "p_holm"]

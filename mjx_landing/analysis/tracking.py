@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -52,6 +52,7 @@ from scipy import stats as sps  # noqa: E402
 
 from mjx_landing.analysis import stats  # noqa: E402
 from mjx_landing.analysis.report import markdown_table  # noqa: E402
+from mjx_landing.analysis.stats import holm  # noqa: E402
 from mjx_landing.config import files  # noqa: E402
 from mjx_landing.config.variants import NO_GAINS  # noqa: E402
 from mjx_landing.errors import InvalidConfig  # noqa: E402
@@ -229,20 +230,6 @@ def _figure_groups(d: pd.DataFrame, hac_variant: str) -> dict[str, list[tuple[st
 
 
 # --------------------------------------------------------------------------- statistics
-
-
-def holm(p: Sequence[float]) -> np.ndarray:
-    """Holm's step-down adjustment of the p values ``p`` (NaN stays NaN, not counted)."""
-    p = np.asarray(p, dtype=float)
-    out = np.full(p.shape, np.nan)
-    ok = np.flatnonzero(np.isfinite(p))
-    m = ok.size
-    if m == 0:
-        return out
-    order = ok[np.argsort(p[ok], kind="stable")]
-    adj = np.minimum(1.0, (m - np.arange(m)) * p[order])
-    out[order] = np.maximum.accumulate(adj)
-    return out
 
 
 def _wilcoxon(d: np.ndarray) -> float:
