@@ -150,3 +150,62 @@ def test_a_table_without_the_columns_it_needs_is_refused(missing):
     df = _results({"exp2": {"FF": _first(4, 1)}}).drop(columns=missing)
     with pytest.raises(ValueError, match=missing):
         claims.table2_claims(df)
+
+
+def _paired(rows: dict[tuple[str, str], tuple[float, float, float]], n: int = 40, bound=None):
+    """A margin_table paired frame from (a, b) -> (diff, lo, hi)."""
+    return pd.DataFrame(
+        [
+            {
+                "a": a,
+                "b": b,
+                "n_common": n,
+                "diff": d,
+                "lo": lo,
+                "hi": hi,
+                "excludes_0": lo > 0 or hi < 0,
+                "bound": bound,
+            }
+            for (a, b), (d, lo, hi) in rows.items()
+        ]
+    )
+
+
+_S50_PAPER = {
+    ("HS", "FF"): (0.1, -0.1, 0.3),
+    ("FF+HAC", "FF"): (0.8, 0.5, 1.1),
+    ("HS+HAC", "FF"): (1.2, 0.9, 1.5),
+    ("FF+HAC", "HS"): (0.7, 0.4, 1.0),
+    ("HS+HAC", "HS"): (1.1, 0.8, 1.4),
+    ("HS+HAC", "FF+HAC"): (0.4, 0.1, 0.7),
+}
+
+
+def test_s50_claims_follow_the_intervals():
+    v = claims.margin_claims(_paired(_S50_PAPER), few=10).set_index("claim")["verdict"]
+    assert v.to_dict() == {
+        "s50 of HS at least that of FF": "reproduced",
+        "FF+HAC has a higher s50 than FF": "reproduced",
+        "HS+HAC has a higher s50 than HS": "reproduced",
+        "HS+HAC has the highest s50": "reproduced",
+    }
+    flipped = {k: (-d, -hi, -lo) for k, (d, lo, hi) in _S50_PAPER.items()}
+    v = claims.margin_claims(_paired(flipped), few=10).set_index("claim")["verdict"]
+    # HS - FF = -0.1 [-0.3, +0.1]: behind, but not significantly.
+    assert v["s50 of HS at least that of FF"] == "inconclusive"
+    assert set(v.drop("s50 of HS at least that of FF")) == {"contradicted"}
+    # An interval that straddles 0 with HS+HAC behind FF+HAC: neither.
+    mixed = {**_S50_PAPER, ("HS+HAC", "FF+HAC"): (-0.1, -0.4, 0.2)}
+    v = claims.margin_claims(_paired(mixed), few=10).set_index("claim")["verdict"]
+    assert v["HS+HAC has the highest s50"] == "inconclusive"
+
+
+def test_s50_claims_need_terrains_and_a_bound_that_points_their_way():
+    few = claims.margin_claims(_paired(_S50_PAPER, n=4), few=10)
+    assert set(few["verdict"]) <= {"inconclusive", "reproduced"}
+    assert few.set_index("claim")["verdict"]["FF+HAC has a higher s50 than FF"] == "inconclusive"
+    # A censored s50 that makes a positive difference an upper bound proves no gain.
+    upper = claims.margin_claims(_paired(_S50_PAPER, bound="upper"), few=10)
+    assert upper.set_index("claim")["verdict"]["FF+HAC has a higher s50 than FF"] == "inconclusive"
+    lower = claims.margin_claims(_paired(_S50_PAPER, bound="lower"), few=10)
+    assert lower.set_index("claim")["verdict"]["FF+HAC has a higher s50 than FF"] == "reproduced"

@@ -18,7 +18,12 @@ mkdir -p /tmp/keep && { [ -d .warpa ] && cp .warpa/* /tmp/keep/ || true; }
   || exit 1
 export PYTHONPATH=/tmp/keep/site:$PWD PYTHONUNBUFFERED=1 MJX_LANDING_CACHE_DIR=/tmp/keep/xla
 mkdir -p /tmp/keep/xla && chmod 700 /tmp/keep/xla
+# A warm machine keeps what earlier calls finished in /tmp/keep/out (and the chosen factor in
+# /tmp/keep/B); a fresh one gets it from the carried resume/ folder.
+mkdir -p /tmp/keep/out && cp -r /tmp/keep/out/. "$OUT"/
 [ -d resume ] && cp -r resume/. "$OUT"/
+trap 'cp -r "$OUT"/. /tmp/keep/out/' EXIT
+[ -z "$B" ] && [ -f /tmp/keep/B ] && B=$(cat /tmp/keep/B)
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
 python3 -m mjx_landing --version
 M="python3 -m mjx_landing"
@@ -28,15 +33,17 @@ paper() {  # sweeps/setups/paper.toml with swing_bandwidth = $1
     "[controller]" "swing_bandwidth = $1" > sweeps/setups/paper.toml
 }
 timed() { local t0=$(date +%s.%N); "$@"; echo "wall [s] $(echo "$(date +%s.%N) - $t0" | bc): $*"; }
-case "${STAGE:-calibrate}" in
+stage() {
+case "$1" in
 calibrate)
   timed timeout ${T_CAL:-330} $M calibrate --terrains ${N_CAL:-200} --seed 1 \
     --out $OUT/calibration_paper --no-progress 2>&1 | grep -v "it/s\]$" | tail -30
   B=$(python3 -c "import json; print(json.load(open('$OUT/calibration_paper/calibration.json'))['chosen_factor'])")
   echo "chosen factor: $B"
-  [ "$B" = "None" ] && exit 0
+  echo "$B" > /tmp/keep/B
+  [ "$B" = "None" ] && return 1
   paper "$B"; cp sweeps/setups/paper.toml $OUT/
-  [ "${N_T2:-400}" = 0 ] && exit 0
+  [ "${N_T2:-400}" = 0 ] && return 0
   timed timeout ${T_T2:-270} $M table2 --setup paper --layout ${LAYOUT:-footstep} \
     --terrains ${N_T2:-400} --seed 2 --out $OUT/table2_paper_${LAYOUT:-footstep} \
     --no-progress 2>&1 | grep -v "it/s\]$" | tail -40
@@ -50,7 +57,7 @@ margin)
   [ -n "$B" ] && paper "$B"
   timed timeout ${T_M:-450} $M margin --setup ${SETUP:-default} --terrains ${N_M:-200} --levels 8 --seed 2 \
     --out $OUT/margin_${SETUP:-default} --no-progress 2>&1 | grep -v "it/s\]$" | tail -40
-  [ "${T_B:-100}" = 0 ] && exit 0
+  [ "${T_B:-100}" = 0 ] && return 0
   timed timeout ${T_B:-100} $M bench --batch 4096 --ticks 300 --terrain-cost \
     --json $OUT/bench_grid.json 2>&1 | tail -20
   ;;
@@ -68,3 +75,6 @@ ablation)
     --out $OUT/${SWEEP:-ablation}_${SETUP:-paper} --no-progress 2>&1 | grep -v "it/s\]$" | tail -60
   ;;
 esac
+}
+# STAGES="margin table2" runs several stages in one call, in that order.
+for st in ${STAGES:-${STAGE:-calibrate}}; do stage "$st" || break; done

@@ -24,6 +24,13 @@ adjusted p is below ``alpha``. A verdict is then one of:
   better; claim 4: the interval lies above :data:`NEAR_ZERO`.
 - ``inconclusive``: anything else. Few terrains give this verdict, not a reproduction.
 
+:func:`margin_claims` judges claims 1 to 3 on a margin run's paired s50 differences
+(`analysis.margin`): ``reproduced`` / ``contradicted`` as above, with *significantly
+better* meaning a higher s50 whose bootstrap interval of the difference excludes 0. A
+difference that a censored s50 makes a bound counts only in the direction the bound
+holds; below ``few`` common terrains every verdict is ``inconclusive`` (a bootstrap over
+so few terrains is no evidence).
+
 Reads results only; never imports JAX or MuJoCo.
 """
 
@@ -35,7 +42,7 @@ from mjx_landing.analysis import stats
 from mjx_landing.analysis.stats import HAC_TWIN
 from mjx_landing.config.variants import NO_GAINS
 
-__all__ = ["NEAR_ZERO", "VERDICTS", "table2_claims"]
+__all__ = ["NEAR_ZERO", "VERDICTS", "margin_claims", "table2_claims"]
 
 #: Largest success ratio that counts as "near 0" (the paper: 0 of 10 terrains; one in
 #: ten is the most a 10-terrain table could show as near 0).
@@ -174,3 +181,44 @@ def table2_claims(df: pd.DataFrame, *, method: str = "wilson", alpha: float = 0.
             rows += _hs_hac_best(de, exp, g, alpha)
     rows += _baselines_near_zero(stats.cell_table(d, method=method, alpha=alpha))
     return pd.DataFrame(rows, columns=_COLUMNS)
+
+
+def _s50_test(p: pd.Series, few: int) -> dict:
+    """One paired s50 difference as the tests of claims 1 to 3 see it."""
+    diff, bound = float(p["diff"]), p["bound"]
+    bound = None if bound is None or (isinstance(bound, float) and bound != bound) else bound
+    judged = int(p["n_common"]) >= few and bool(p["excludes_0"]) and bound != "none"
+    up = judged and diff > 0 and bound in (None, "lower")
+    down = judged and diff < 0 and bound in (None, "upper")
+    evidence = f"{p['a']} - {p['b']}: {diff:+.3g} [{p['lo']:+.3g}, {p['hi']:+.3g}]"
+    return {"a_better": up, "b_better": down, "ahead": diff >= 0, "evidence": evidence}
+
+
+def margin_claims(paired: pd.DataFrame, few: int) -> pd.DataFrame:
+    """Claims 1 to 3 on s50: ``paired`` is `analysis.margin.margin_table`'s second table
+    (``a``, ``b``, ``n_common``, ``diff``, ``lo``, ``hi``, ``excludes_0``, ``bound``);
+    ``few``: fewer common terrains than this leave every verdict ``inconclusive``. One
+    row per claim whose pairs are all present: ``claim``, ``evidence``, ``verdict``."""
+    tests = {(r["a"], r["b"]): _s50_test(r, few) for _, r in paired.iterrows()}
+    rows = []
+
+    def add(claim: str, keys: list[tuple[str, str]], holds) -> None:
+        if not keys or not all(k in tests for k in keys):
+            return
+        ts = [tests[k] for k in keys]
+        verdict = (
+            "contradicted" if any(t["b_better"] for t in ts)
+            else "reproduced" if all(holds(t) for t in ts)
+            else "inconclusive"
+        )  # fmt: skip
+        rows.append(
+            {"claim": claim, "evidence": "; ".join(t["evidence"] for t in ts), "verdict": verdict}
+        )
+
+    add("s50 of HS at least that of FF", [("HS", "FF")], lambda t: t["ahead"])
+    for hac, x in HAC_TWIN.items():
+        add(f"{hac} has a higher s50 than {x}", [(hac, x)], lambda t: t["a_better"])
+    best = "HS+HAC"
+    others = [v for v in ("FF", "HS", "FF+HAC") if (best, v) in tests]
+    add(f"{best} has the highest s50", [(best, v) for v in others], lambda t: t["ahead"])
+    return pd.DataFrame(rows, columns=["claim", "evidence", "verdict"])

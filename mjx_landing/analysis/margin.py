@@ -48,7 +48,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from mjx_landing.analysis import stats  # noqa: E402
+from mjx_landing.analysis import claims, stats  # noqa: E402
 from mjx_landing.analysis.report import markdown_table  # noqa: E402
 from mjx_landing.config import files  # noqa: E402
 from mjx_landing.config.variants import VARIANTS, standard_pairs  # noqa: E402
@@ -852,6 +852,10 @@ def write_margin(
             }
         )
         parts += [markdown_table(paired_md), ""]
+        verdicts = claims.margin_claims(paired, FEW_TERRAINS)
+        if not verdicts.empty:
+            parts += ["## The paper's claims on s50 (rules in `analysis.claims`)", ""]
+            parts += [markdown_table(verdicts), ""]
     wide = levels.pivot(index="severity", columns="variant", values="cell")
     wide = wide.reindex(columns=list(per_variant["variant"])).fillna("—")
     wide.index = [f"{s:g}" for s in wide.index]
