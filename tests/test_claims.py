@@ -37,47 +37,19 @@ def _verdicts(df: pd.DataFrame) -> dict[tuple[str, str], str]:
     return {(r.experiment, r.claim): r.verdict for r in c.itertuples()}
 
 
-def test_the_paper_ranking_on_many_terrains_reproduces_every_claim():
-    n = 200
-    df = _results(
-        {
-            "exp2": {
-                "FF": _first(n, 5),
-                "HS": _first(n, 10),
-                "FF+HAC": _first(n, 160),
-                "HS+HAC": _first(n, 190),
-            }
-        }
-    )
+@pytest.mark.parametrize(
+    "successes, verdict",
+    [
+        # The paper's ranking; 5/200 and 10/200 have Wilson upper bounds of 5.7 % and 8.9 %.
+        ({"FF": 5, "HS": 10, "FF+HAC": 160, "HS+HAC": 190}, "reproduced"),
+        ({"FF": 150, "HS": 100, "FF+HAC": 120, "HS+HAC": 40}, "contradicted"),
+    ],
+)
+def test_a_clear_ranking_on_200_terrains_decides_every_claim(successes, verdict):
+    df = _results({"exp2": {v: _first(200, k) for v, k in successes.items()}})
     v = _verdicts(df)
-    assert v["exp2", "HS succeeds at least as often as FF"] == "reproduced"
-    assert v["exp2", "FF+HAC (proposed) beats FF"] == "reproduced"
-    assert v["exp2", "HS+HAC (proposed) beats HS"] == "reproduced"
-    assert v["exp2", "HS+HAC (proposed) is the best variant"] == "reproduced"
-    # 5/200 and 10/200: Wilson upper bounds 5.7 % and 8.9 %, both at most 10 %.
-    assert v["exp2", "FF succeeds on at most 10% of the terrains"] == "reproduced"
-    assert v["exp2", "HS succeeds on at most 10% of the terrains"] == "reproduced"
-
-
-def test_the_opposite_ranking_contradicts_every_claim():
-    n = 200
-    df = _results(
-        {
-            "exp2": {
-                "FF": _first(n, 150),
-                "HS": _first(n, 100),
-                "FF+HAC": _first(n, 120),
-                "HS+HAC": _first(n, 40),
-            }
-        }
-    )
-    v = _verdicts(df)
-    assert v["exp2", "HS succeeds at least as often as FF"] == "contradicted"
-    assert v["exp2", "FF+HAC (proposed) beats FF"] == "contradicted"
-    assert v["exp2", "HS+HAC (proposed) beats HS"] == "contradicted"
-    assert v["exp2", "HS+HAC (proposed) is the best variant"] == "contradicted"
-    assert v["exp2", "FF succeeds on at most 10% of the terrains"] == "contradicted"
-    assert v["exp2", "HS succeeds on at most 10% of the terrains"] == "contradicted"
+    assert len(v) == 6
+    assert set(v.values()) == {verdict}, v
 
 
 def test_the_paper_own_ten_terrains_leave_the_significance_claims_open():
