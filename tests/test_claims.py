@@ -97,6 +97,9 @@ def test_claims_without_the_variants_they_compare_are_left_out():
         "FF+HAC (proposed) beats FF",
         "FF succeeds on at most 10% of the terrains",
     ]
+    # HS+HAC against FF only: ahead of one variant is not the best of four.
+    df = _results({"exp2": {"FF": _first(20, 2), "HS+HAC": _first(20, 18)}})
+    assert not any("best" in c for c in claims.table2_claims(df)["claim"])
 
 
 def test_table2_md_carries_the_verdicts(tmp_path):
@@ -170,6 +173,9 @@ def test_s50_claims_follow_the_intervals():
     mixed = {**_S50_PAPER, ("HS+HAC", "FF+HAC"): (-0.1, -0.4, 0.2)}
     v = claims.margin_claims(_paired(mixed), few=10).set_index("claim")["verdict"]
     assert v["HS+HAC has the highest s50"] == "inconclusive"
+    # Against FF alone, being ahead is no claim to be the best.
+    two = claims.margin_claims(_paired({("HS+HAC", "FF"): (1.2, 0.9, 1.5)}), few=10)
+    assert two.empty
 
 
 def test_s50_claims_need_terrains_and_a_bound_that_points_their_way():

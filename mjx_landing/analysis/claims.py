@@ -7,7 +7,7 @@ judges each of them on a results table, by rules fixed before any run was judged
 2. **HAC is better than none**: FF+HAC beats FF and HS+HAC beats HS (every experiment and
    HAC gain set; the paper says clearly so on Experiment 2).
 3. **HS+HAC is the best variant** (every experiment and gain set): against FF, HS and
-   FF+HAC.
+   FF+HAC, judged only where all three ran.
 4. **The baselines are near 0 on Experiment 2**: FF and HS succeed on at most
    :data:`NEAR_ZERO` of its terrains (the paper: 0/10 each).
 
@@ -126,7 +126,7 @@ def _hs_hac_best(de: pd.DataFrame, exp: str, gains: str, alpha: float) -> list[d
     best = {"variant": "HS+HAC", "gains": gains}
     others = [{"variant": "FF"}, {"variant": "HS"}, {"variant": "FF+HAC", "gains": gains}]
     tests = _tests(de, [(best, o) for o in others], alpha)
-    if not tests:
+    if len(tests) < len(others):  # "best" needs every other variant of Table II
         return []
     if any(t["b_better"] for t in tests):
         verdict = "contradicted"
@@ -219,6 +219,6 @@ def margin_claims(paired: pd.DataFrame, few: int) -> pd.DataFrame:
     for hac, x in HAC_TWIN.items():
         add(f"{hac} has a higher s50 than {x}", [(hac, x)], lambda t: t["a_better"])
     best = "HS+HAC"
-    others = [v for v in ("FF", "HS", "FF+HAC") if (best, v) in tests]
-    add(f"{best} has the highest s50", [(best, v) for v in others], lambda t: t["ahead"])
+    others = [(best, v) for v in ("FF", "HS", "FF+HAC")]  # "highest" needs all of them
+    add(f"{best} has the highest s50", others, lambda t: t["ahead"])
     return pd.DataFrame(rows, columns=["claim", "evidence", "verdict"])
