@@ -27,7 +27,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from mjx_landing.analysis import stats  # noqa: E402
+from mjx_landing.analysis import margin, stats  # noqa: E402
 from mjx_landing.analysis.report import markdown_table  # noqa: E402
 from mjx_landing.config import files  # noqa: E402
 from mjx_landing.config.perturbations import NOMINAL  # noqa: E402
@@ -231,8 +231,6 @@ def s50_table(
     ``verdict`` (holds: the interval above 0; reversed: below 0; not shown) and
     ``change``, the difference minus the nominal's. The bootstrap draws the same terrains
     under every perturbation (``seed``)."""
-    from mjx_landing.analysis import margin
-
     stats.require_columns(df, ["perturbation"], "the s50 sensitivity table")
     perts = sorted(dict.fromkeys(df["perturbation"]), key=lambda p: p != NOMINAL)
     ranks, pairs = [], []
@@ -292,8 +290,6 @@ def write_s50_sensitivity(
     `s50_table` into ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    from mjx_landing.analysis import margin
-
     ranks, pairs = s50_table(df, severities)
     csv = files.write_text(out / "s50_sensitivity.csv", pairs.to_csv(index=False))
     cell = [
@@ -337,8 +333,6 @@ def write_margin_run(
 ) -> list[Path]:  # fmt: skip
     """The report of a margin run: `margin.write_margin` (of the nominal rows where the
     run has a perturbations axis) and, with perturbations, `write_s50_sensitivity`."""
-    from mjx_landing.analysis import margin
-
     perturbed = "perturbation" in df.columns and df["perturbation"].nunique() > 1
     base = df[df["perturbation"] == NOMINAL] if perturbed else df
     paths = margin.write_margin(out_dir, margin.results_frame(base, severities), meta)
